@@ -4,3 +4,21 @@ Public API (explicit re-exports only).
 """
 
 # --- estimators, figures, report, reproduce (issue 7) ---
+from . import figures as figures
+from . import fits as fits
+from . import report as report
+from .figures import FIGURES as FIGURES
+from .figures import make_figures as make_figures
+from .fits import Analysis as Analysis
+from .fits import AnalysisOptions as AnalysisOptions
+from .fits import ConfigBootstrap as ConfigBootstrap
+from .fits import Estimate as Estimate
+from .fits import Fit as Fit
+from .fits import FitError as FitError
+from .fits import analyse as analyse
+from .fits import bootstrap_fit as bootstrap_fit
+from .report import comparison as comparison
+from .report import write_report as write_report
+from .reproduce import PRESETS as PRESETS
+from .reproduce import Preset as Preset
+from .reproduce import reproduce as reproduce

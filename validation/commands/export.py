@@ -1,21 +1,90 @@
-"""bridgestat export: export a stored configuration to gsd or extended xyz.
+"""bridgestat export: export a stored configuration to GSD or extended XYZ.
 
-Not available yet: this subcommand is being built (issue 5).
+    bridgestat export run.h5 --config 3 --format gsd --out frame.gsd
+    bridgestat export run.h5 --config 3 --format xyz --out frame.xyz
+
+Writes configuration K of a run file (sim.load_run) for OVITO / freud, with per-particle
+properties: is_base, stable, and the bridge membership from sim.find_bridges (bridge id,
+-1 outside bridges, and the size of the sphere's bridge, 0 outside). Writers are
+sim.formats.write_gsd / write_extxyz. The output file is never overwritten.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-HELP = "Export a stored configuration to GSD or extended XYZ [not available yet]"
+HELP = "Export a stored configuration to GSD or extended XYZ"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    parser.add_argument("run_file", help="run file written by `bridgestat simulate`")
+    parser.add_argument("--config", type=int, default=-1, help="configuration (default: last)")
+    parser.add_argument("--format", choices=("gsd", "xyz"), required=True, help="output format")
+    parser.add_argument("--out", required=True, help="output file")
+    parser.add_argument("--no-bridges", action="store_true", help="skip the bridge analysis")
+
+
+def properties(packing, *, bridges: bool = True) -> dict:  # noqa: ANN001
+    """Per-particle properties exported with a configuration."""
+    import numpy as np
+
+    import sim
+
+    props = {
+        "is_base": packing.is_base.astype(np.int32),
+        "stable": packing.stable.astype(np.int32),
+    }
+    find_bridges = getattr(sim, "find_bridges", None)
+    if find_bridges is None:
+        try:
+            from sim.bridges import find_bridges
+        except ImportError:
+            find_bridges = None
+    if bridges and find_bridges is not None:
+        cat = find_bridges(packing)
+        labels = np.asarray(cat.labels, dtype=np.int32)
+        sizes = np.zeros(packing.n, dtype=np.int32)
+        if len(cat):
+            per = np.bincount(labels[labels >= 0], minlength=len(cat))
+            sizes[labels >= 0] = per[labels[labels >= 0]]
+        props["bridge"] = labels
+        props["bridge_size"] = sizes
+    return props
 
 
 def run(args: argparse.Namespace) -> int:
-    print("bridgestat export: not available yet (issue 5 is open); nothing was run.",
-          file=sys.stderr)
-    return 2
+    try:
+        import sim
+        from sim.store import RunFileError
+
+        out = Path(args.out)
+        if out.exists():
+            raise FileExistsError(f"--out {out} exists; nothing is overwritten")
+        try:
+            from sim import formats
+        except ImportError:
+            raise ValueError("export: sim.formats (the GSD/XYZ writers) is not available") from None
+        run_ = sim.load_run(args.run_file)
+        if len(run_) == 0:
+            raise ValueError(f"{args.run_file}: no configuration stored yet")
+        k = args.config if args.config >= 0 else len(run_) + args.config
+        if not 0 <= k < len(run_):
+            raise ValueError(
+                f"--config {args.config}: the run has configurations 0..{len(run_) - 1}"
+            )
+        packing = run_[k]
+        props = properties(packing, bridges=not args.no_bridges)
+        if args.format == "gsd":
+            formats.write_gsd(packing, out, properties=props)
+        else:
+            formats.write_extxyz(packing, out, properties=props)
+    except (ValueError, FileExistsError, FileNotFoundError, RunFileError) as exc:
+        print(f"bridgestat export: error: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"{out}: configuration {k} of {args.run_file} (cycle {run_.cycles[k]}), "
+        f"properties {', '.join(props)}"
+    )
+    return 0

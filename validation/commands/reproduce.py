@@ -1,6 +1,20 @@
 """bridgestat reproduce: the main job: simulate, analyse bridges, fit, compare with theory, plot.
 
-Not available yet: this subcommand is being built (issue 7).
+Runs one steady-state chain per volume fraction (Phi = 0.56 and 0.58), finds the
+bridges of every stored configuration, fits every law of the paper with bootstrap
+errors over configurations, and writes into --out: results.json / results.md /
+results.tex (the paper's numbers beside ours), bridges.csv, configs.csv and every
+figure as PNG and PDF (figflin, figfall, figrlin, figrall, fig8, figgauss, figvar,
+figzed, figphi, fignonlin, figazimuth).
+
+Presets: smoke (seconds; for CI), quick (default: a few minutes, N = 1000, 20
+configurations per Phi, reduced statistics), paper (N = 2200, 100 configurations per
+Phi). A killed job resumes: run files in <out>/runs are continued, not redone.
+
+Examples:
+  bridgestat reproduce                          # quick preset into out/reproduce-quick
+  bridgestat reproduce --preset paper --out out/paper-run
+  bridgestat reproduce --from a.h5 b.h5 --out out/mine   # analyse stored runs
 """
 
 from __future__ import annotations
@@ -8,14 +22,68 @@ from __future__ import annotations
 import argparse
 import sys
 
-HELP = "The main job: simulate, analyse bridges, fit, compare with theory, plot [not available yet]"
+HELP = "The main job: simulate, analyse bridges, fit, compare with theory, plot"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--preset",
+        choices=("smoke", "quick", "paper"),
+        default="quick",
+        help="size of the job (default quick: reduced statistics)",
+    )
+    parser.add_argument("--out", default=None, help="output folder (default out/reproduce-PRESET)")
+    parser.add_argument(
+        "--from",
+        dest="runs",
+        nargs="+",
+        metavar="RUN",
+        default=None,
+        help="analyse these stored run files (HDF5, bridgestat simulate) instead of simulating",
+    )
+    parser.add_argument("--runs-dir", default=None, help="where new runs go (default OUT/runs)")
+    parser.add_argument("--seed", type=int, default=1, help="master seed (default 1)")
+    parser.add_argument(
+        "--bootstrap", type=int, default=None, metavar="B", help="bootstrap replicates"
+    )
+    parser.add_argument(
+        "--calibration",
+        default=None,
+        help="calibration table (bridgestat calibrate) to set each Phi by target",
+    )
+    parser.add_argument("--force", action="store_true", help="replace existing outputs in OUT")
+    parser.add_argument("--no-figures", action="store_true", help="write the tables only")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def run(args: argparse.Namespace) -> int:
-    print("bridgestat reproduce: not available yet (issue 7 is open); nothing was run.",
-          file=sys.stderr)
-    return 2
+    from validation.reproduce import reproduce
+
+    out = args.out or f"out/reproduce-{args.preset if not args.runs else 'from-runs'}"
+    if args.bootstrap is not None and args.bootstrap < 0:
+        print("bridgestat reproduce: --bootstrap must be >= 0", file=sys.stderr)
+        return 2
+    try:
+        res = reproduce(
+            out,
+            preset=args.preset,
+            runs=args.runs,
+            runs_dir=args.runs_dir,
+            seed=args.seed,
+            n_boot=args.bootstrap,
+            calibration=args.calibration,
+            force=args.force,
+            progress=not args.no_progress,
+            make_figures=not args.no_figures,
+        )
+    except (FileExistsError, FileNotFoundError, ValueError, RuntimeError) as exc:
+        print(f"bridgestat reproduce: {exc}", file=sys.stderr)
+        return 2
+    est = res.analysis.estimates
+    print(f"results: {res.out_dir / 'results.md'}")
+    for k in ("phi", "Z", "p", "tau", "nu_lin", "nu_all", "sigma_eq2", "a"):
+        e = est.get(k)
+        if e is not None:
+            poor = "  (poor fit)" if e.poor_fit else ""
+            print(f"  {k:10s} {e.value:.4g} +- {e.stderr:.2g}{poor}")
+    return 0

@@ -1,0 +1,695 @@
+"""The drop-and-roll engine: one sphere's turn, the collective relaxation (stage 3 of a
+restructuring cycle) and the sequential deposit (ALGORITHMS.md sections 1 and 5).
+
+A *turn* of sphere ``i`` looks at its contacts (gap ``<= contact_tol``, the floor
+``z = 1/2`` included), picks the motion by projecting gravity on the cone allowed by
+those contacts (`sim.geometry.cone_select`: fall / roll on one / roll on two / stable)
+and moves along that path by at most ``step`` (arc length), stopping exactly at the
+first event: first contact with another sphere or the floor (closed-form entering
+root), the rolling contact's normal turning horizontal (leave the sphere and fall), or
+a contact force of the two-sphere roll reaching zero (roll on the other one). The
+distances to the supports are those at the start of the turn (``>= 1``, never snapped).
+
+Degeneracies (a sphere exactly on top of another, a two-sphere circle with horizontal
+tangent, a two-contact equilibrium) are resolved by a horizontal nudge of ``1e-7`` in a
+random direction (counted). A guard checks every move for new overlaps beyond
+``1e-10`` and, if one occurs (round-off near tangencies), bisects the move back to the
+last overlap-free point (counted).
+
+Counters (``counters`` array): 0 guard bisections, 1 nudges, 2 stalled turns (zero-length
+moves), 3 spheres stabilised by the triangle rule but not by force balance, 4 stable
+spheres whose recorded triplet failed the final check (made unstable), 5 neighbour
+buffer overflows, 6 turns taken.
+"""
+
+# numba kernels draw from numba's own generator (legacy np.random API inside @njit), seeded
+# explicitly from a numpy SeedSequence per stage:
+# ruff: noqa: NPY002
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .cells import cell_index, cell_insert, cell_update, gather, wrap
+from .geometry import (
+    FLOOR_ID,
+    arc_entering_root,
+    cone_select,
+    fall_entering_root,
+    forces3,
+    triangle_contains,
+)
+
+MAX_CONTACTS = 8
+NB_CAP = 256
+LAM_MIN = 1e-12
+NUDGE = 1e-7
+N_COUNTERS = 8
+
+CRIT_CONE = 0
+CRIT_TRIANGLE = 1
+
+ST_MOVED = 0
+ST_STABLE = 1
+ST_STABLE_TRIANGLE = 2
+ST_NUDGED = 3
+ST_STALLED = 4
+ST_ERROR = -1
+
+
+@njit(cache=True)
+def _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb):
+    phi = 2.0 * math.pi * np.random.random()
+    ddx = NUDGE * math.cos(phi)
+    ddy = NUDGE * math.sin(phi)
+    for a in range(nb):
+        ox = dvec[a, 0]
+        oy = dvec[a, 1]
+        oz = dvec[a, 2]
+        nx_ = ox + ddx
+        ny_ = oy + ddy
+        old = ox * ox + oy * oy + oz * oz
+        new = nx_ * nx_ + ny_ * ny_ + oz * oz
+        if new < 1.0 and new < old:
+            return False
+    pos[i, 0] += ddx
+    pos[i, 1] += ddy
+    wrap(pos, i, gf)
+    cell_update(i, pos, gi, gf, head, nxt, prv, cell)
+    return True
+
+
+@njit(cache=True)
+def _min_excess(dvec, nb, cx, cy, cz, z0, dlt):
+    """Smallest ``|d + delta|^2 - |d|^2`` among spheres that would end up overlapping
+    (``< 1 - 1e-10``), and the floor; returns 0 if no new overlap."""
+    worst = 0.0
+    for a in range(nb):
+        nxx = dvec[a, 0] + cx
+        nyy = dvec[a, 1] + cy
+        nzz = dvec[a, 2] + cz
+        new = nxx * nxx + nyy * nyy + nzz * nzz
+        if new < 1.0 - dlt:
+            old = dvec[a, 0] ** 2 + dvec[a, 1] ** 2 + dvec[a, 2] ** 2
+            if new < old - 1e-15:
+                worst = -1.0
+    if z0 + cz < 0.5 - dlt and cz < 0.0:
+        worst = -1.0
+    return worst
+
+
+@njit(cache=True)
+def sphere_turn(
+    i,
+    pos,
+    gi,
+    gf,
+    head,
+    nxt,
+    prv,
+    cell,
+    step,
+    ctol,
+    crit,
+    ids,
+    dvec,
+    cidx,
+    cnrm,
+    sidx,
+    slam,
+    vel,
+    sup_out,
+    counters,
+    last_hit,
+    last_pair,
+):
+    """One turn of sphere ``i`` (see the module docstring). Returns a status code
+    (``ST_*``); on stability writes the supporting ids (or ``FLOOR_ID``) in ``sup_out``.
+
+    ``last_hit[i]`` is the sphere that ``i``'s previous move, a roll on the two spheres
+    ``last_pair[i]``, stopped at (first contact), ``-1`` if that move ended otherwise;
+    the triangle rule tests the triplet made of those three."""
+    counters[6] += 1
+    hit = last_hit[i]
+    last_hit[i] = -1
+    x0 = pos[i, 0]
+    x1 = pos[i, 1]
+    x2 = pos[i, 2]
+    rmax = 1.0 + step + ctol + 1e-9
+    nb = gather(i, x0, x1, x2, pos, gi, gf, head, nxt, rmax, ids, dvec)
+    if nb < 0:
+        counters[5] += 1
+        return ST_ERROR
+    m = 0
+    for a in range(nb):
+        d2 = dvec[a, 0] ** 2 + dvec[a, 1] ** 2 + dvec[a, 2] ** 2
+        dist = math.sqrt(d2)
+        if dist - 1.0 <= ctol and m < MAX_CONTACTS:
+            cidx[m] = a
+            cnrm[m, 0] = dvec[a, 0] / dist
+            cnrm[m, 1] = dvec[a, 1] / dist
+            cnrm[m, 2] = dvec[a, 2] / dist
+            m += 1
+    if x2 - 0.5 <= ctol and m < MAX_CONTACTS:
+        cidx[m] = -1
+        cnrm[m, 0] = 0.0
+        cnrm[m, 1] = 0.0
+        cnrm[m, 2] = 1.0
+        m += 1
+    size, val = cone_select(cnrm, m, LAM_MIN, sidx, slam, vel)
+    has_floor = False
+    for k in range(size):
+        if cidx[sidx[k]] < 0:
+            has_floor = True
+    if size == 3 or (has_floor and val <= 1e-20):
+        for k in range(3):
+            if k < size:
+                a = cidx[sidx[k]]
+                sup_out[k] = ids[a] if a >= 0 else FLOOR_ID
+            else:
+                sup_out[k] = -1
+        return ST_STABLE
+    if crit == CRIT_TRIANGLE and hit >= 0:
+        # the paper's rule: the third contact made while rolling on two ends the motion
+        # when the centre projects inside the triangle of the three
+        ia = -1
+        ib = -1
+        ic = -1
+        pa = last_pair[i, 0]
+        pb = last_pair[i, 1]
+        for a in range(m):
+            ca = cidx[a]
+            if ca < 0:
+                continue
+            if ids[ca] == pa:
+                ia = ca
+            elif ids[ca] == pb:
+                ib = ca
+            elif ids[ca] == hit:
+                ic = ca
+        if ia >= 0 and ib >= 0 and ic >= 0:
+            if triangle_contains(
+                -dvec[ia, 0],
+                -dvec[ia, 1],
+                -dvec[ib, 0],
+                -dvec[ib, 1],
+                -dvec[ic, 0],
+                -dvec[ic, 1],
+                0.0,
+            ):
+                sup_out[0] = ids[ia]
+                sup_out[1] = ids[ib]
+                sup_out[2] = ids[ic]
+                counters[3] += 1
+                return ST_STABLE_TRIANGLE
+    if val <= 1e-20:
+        counters[1] += 1
+        _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+        return ST_NUDGED
+
+    # ---- the path: fall (size 0) or an arc x0 + C + P cos + Q sin (size 1, 2)
+    c_x = 0.0
+    c_y = 0.0
+    c_z = 0.0
+    p_x = 0.0
+    p_y = 0.0
+    p_z = 0.0
+    q_x = 0.0
+    q_y = 0.0
+    q_z = 0.0
+    s0 = -1
+    s1 = -1
+    if size == 0:
+        t_end = step
+        tf = x2 - 0.5
+        if tf > 1e-10 and tf < t_end:
+            t_end = tf
+        hit_a = -1
+        for a in range(nb):
+            t = fall_entering_root(dvec[a, 0], dvec[a, 1], dvec[a, 2], 1e-10, t_end)
+            if t < t_end:
+                t_end = t
+                hit_a = a
+        # guard
+        if _min_excess(dvec, nb, 0.0, 0.0, -t_end, x2, 1e-10) < 0.0:
+            counters[0] += 1
+            lo = 0.0
+            hi = t_end
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if _min_excess(dvec, nb, 0.0, 0.0, -mid, x2, 1e-12) < 0.0:
+                    hi = mid
+                else:
+                    lo = mid
+            t_end = lo
+            hit_a = -1
+        if t_end < 1e-14:
+            counters[2] += 1
+            return ST_STALLED
+        pos[i, 2] = x2 - t_end
+        cell_update(i, pos, gi, gf, head, nxt, prv, cell)
+        return ST_MOVED
+
+    if size == 1:
+        s0 = cidx[sidx[0]]
+        djx = dvec[s0, 0]
+        djy = dvec[s0, 1]
+        djz = dvec[s0, 2]
+        rr = math.sqrt(djx * djx + djy * djy + djz * djz)
+        n0x = djx / rr
+        n0y = djy / rr
+        n0z = djz / rr
+        cl2 = 1.0 - n0z * n0z
+        if cl2 < 1e-24:
+            counters[1] += 1
+            _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+            return ST_NUDGED
+        cl = math.sqrt(cl2)
+        c_x = -djx
+        c_y = -djy
+        c_z = -djz
+        p_x = djx
+        p_y = djy
+        p_z = djz
+        q_x = rr * n0z * n0x / cl
+        q_y = rr * n0z * n0y / cl
+        q_z = -rr * cl
+        radius = rr
+        th_max = step / rr
+        th_leave = math.asin(min(1.0, n0z))
+        if th_leave < th_max:
+            th_max = th_leave
+    else:
+        s0 = cidx[sidx[0]]
+        s1 = cidx[sidx[1]]
+        ddx = dvec[s0, 0] - dvec[s1, 0]
+        ddy = dvec[s0, 1] - dvec[s1, 1]
+        ddz = dvec[s0, 2] - dvec[s1, 2]
+        dn = math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz)
+        ux = ddx / dn
+        uy = ddy / dn
+        uz = ddz / dn
+        adot = dvec[s0, 0] * ux + dvec[s0, 1] * uy + dvec[s0, 2] * uz
+        c_x = -dvec[s0, 0] + adot * ux
+        c_y = -dvec[s0, 1] + adot * uy
+        c_z = -dvec[s0, 2] + adot * uz
+        rho = math.sqrt(c_x * c_x + c_y * c_y + c_z * c_z)
+        if rho < 1e-12:
+            counters[1] += 1
+            _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+            return ST_NUDGED
+        phx = -c_x / rho
+        phy = -c_y / rho
+        phz = -c_z / rho
+        qx = uy * phz - uz * phy
+        qy = uz * phx - ux * phz
+        qz = ux * phy - uy * phx
+        if qz > 0.0:
+            qx = -qx
+            qy = -qy
+            qz = -qz
+        if qz > -1e-15:
+            counters[1] += 1
+            _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+            return ST_NUDGED
+        p_x = rho * phx
+        p_y = rho * phy
+        p_z = rho * phz
+        q_x = rho * qx
+        q_y = rho * qy
+        q_z = rho * qz
+        radius = rho
+        amp = math.sqrt(phz * phz + qz * qz)
+        alpha = math.atan2(qz, phz)
+        th_max = step / rho
+        th_low = alpha + math.pi
+        if th_low < th_max:
+            th_max = th_low
+        aj = adot
+        ak = adot - dn
+        # contact force of support s0 vanishes at rz = rho uz / ak, of s1 at rho uz / aj
+        for w in range(2):
+            den = ak if w == 0 else aj
+            if abs(den) < 1e-15:
+                continue
+            tau = rho * uz / den
+            if tau < phz and tau > -amp:
+                tt = alpha + math.acos(max(-1.0, min(1.0, tau / amp)))
+                if tt > 0.0 and tt < th_max:
+                    th_max = tt
+    th_eps = 1e-10 / radius
+    th_end = th_max
+    hit_a = -1
+    pp = p_x * p_x + p_y * p_y + p_z * p_z
+    for a in range(nb):
+        if a == s0 or a == s1:
+            continue
+        wx = c_x + dvec[a, 0]
+        wy = c_y + dvec[a, 1]
+        wz = c_z + dvec[a, 2]
+        cc = wx * wx + wy * wy + wz * wz + pp - 1.0
+        aa = 2.0 * (wx * p_x + wy * p_y + wz * p_z)
+        bb = 2.0 * (wx * q_x + wy * q_y + wz * q_z)
+        th = arc_entering_root(aa, bb, cc, th_eps, th_end)
+        if th < th_end:
+            th_end = th
+            hit_a = a
+    thf = arc_entering_root(p_z, q_z, x2 + c_z - 0.5, th_eps, th_end)
+    if thf < th_end:
+        th_end = thf
+        hit_a = -1
+    ct = math.cos(th_end)
+    st = math.sin(th_end)
+    mx = c_x + p_x * ct + q_x * st
+    my = c_y + p_y * ct + q_y * st
+    mz = c_z + p_z * ct + q_z * st
+    if _min_excess(dvec, nb, mx, my, mz, x2, 1e-10) < 0.0:
+        counters[0] += 1
+        lo = 0.0
+        hi = th_end
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            ct = math.cos(mid)
+            st = math.sin(mid)
+            ex = _min_excess(
+                dvec,
+                nb,
+                c_x + p_x * ct + q_x * st,
+                c_y + p_y * ct + q_y * st,
+                c_z + p_z * ct + q_z * st,
+                x2,
+                1e-12,
+            )
+            if ex < 0.0:
+                hi = mid
+            else:
+                lo = mid
+        th_end = lo
+        hit_a = -1
+        ct = math.cos(th_end)
+        st = math.sin(th_end)
+        mx = c_x + p_x * ct + q_x * st
+        my = c_y + p_y * ct + q_y * st
+        mz = c_z + p_z * ct + q_z * st
+    if th_end * radius < 1e-14:
+        counters[2] += 1
+        return ST_STALLED
+    if hit_a >= 0 and size == 2:
+        last_hit[i] = ids[hit_a]
+        last_pair[i, 0] = ids[s0]
+        last_pair[i, 1] = ids[s1]
+    pos[i, 0] = x0 + mx
+    pos[i, 1] = x1 + my
+    pos[i, 2] = x2 + mz
+    wrap(pos, i, gf)
+    cell_update(i, pos, gi, gf, head, nxt, prv, cell)
+    return ST_MOVED
+
+
+@njit(cache=True)
+def triplet_valid(i, sup, pos, gf, ctol, crit, eps):
+    """Whether sphere ``i``'s recorded support ``sup`` (3 ids, or ``(FLOOR, -1, -1)``)
+    still holds it: every support within ``ctol`` of contact and the criterion met
+    (``crit`` cone: non-negative forces ``>= -eps``; triangle: the centre projects into
+    the triangle of the supports' centres with barycentric tolerance ``eps``)."""
+    if sup[0] == FLOOR_ID and sup[1] == -1 and sup[2] == -1:
+        return pos[i, 2] - 0.5 <= ctol
+    lx = gf[0]
+    ly = gf[1]
+    nrm = np.empty((3, 3))
+    for k in range(3):
+        j = sup[k]
+        if j < 0:
+            return False
+        dx = pos[i, 0] - pos[j, 0]
+        dy = pos[i, 1] - pos[j, 1]
+        dx -= lx * np.rint(dx / lx)
+        dy -= ly * np.rint(dy / ly)
+        dz = pos[i, 2] - pos[j, 2]
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if dist - 1.0 > ctol:
+            return False
+        nrm[k, 0] = dx / dist
+        nrm[k, 1] = dy / dist
+        nrm[k, 2] = dz / dist
+    if crit == CRIT_CONE:
+        ok, l1, l2, l3 = forces3(nrm[0], nrm[1], nrm[2])
+        return ok and l1 >= -eps and l2 >= -eps and l3 >= -eps
+    return triangle_contains(
+        -nrm[0, 0], -nrm[0, 1], -nrm[1, 0], -nrm[1, 1], -nrm[2, 0], -nrm[2, 1], eps
+    )
+
+
+@njit(cache=True)
+def collective_drop(
+    pos,
+    is_base,
+    stable,
+    sup,
+    gi,
+    gf,
+    head,
+    nxt,
+    prv,
+    cell,
+    step,
+    ctol,
+    crit,
+    max_rounds,
+    turns_each,
+    seed,
+    counters,
+):
+    """Stage 3 of a cycle: rounds in order of increasing height; in each, every sphere that
+    is unstable, or stable on a support that has moved since, takes ``turns_each`` turns
+    (1: the collective rule, spheres moving together; large: each sphere run to rest one
+    at a time). Returns the number of rounds. Unstable spheres left after ``max_rounds``
+    keep ``stable = False`` and ``sup = -1``."""
+    np.random.seed(seed)
+    n = pos.shape[0]
+    mcount = np.zeros(n, dtype=np.int64)
+    seen = np.zeros((n, 3), dtype=np.int64)
+    ids = np.empty(NB_CAP, dtype=np.int64)
+    dvec = np.empty((NB_CAP, 3))
+    cidx = np.empty(MAX_CONTACTS, dtype=np.int64)
+    cnrm = np.empty((MAX_CONTACTS, 3))
+    sidx = np.empty(3, dtype=np.int64)
+    slam = np.empty(3)
+    vel = np.empty(3)
+    sup_out = np.empty(3, dtype=np.int64)
+    act = np.empty(n, dtype=np.int64)
+    keys = np.empty(n)
+    last_hit = -np.ones(n, dtype=np.int64)
+    last_pair = -np.ones((n, 2), dtype=np.int64)
+    rounds = 0
+    for _r in range(max_rounds):
+        na = 0
+        for i in range(n):
+            if is_base[i]:
+                continue
+            if not stable[i]:
+                act[na] = i
+                na += 1
+            else:
+                for k in range(3):
+                    j = sup[i, k]
+                    if j >= 0 and mcount[j] != seen[i, k]:
+                        act[na] = i
+                        na += 1
+                        break
+        if na == 0:
+            break
+        rounds += 1
+        for a in range(na):
+            keys[a] = pos[act[a], 2]
+        order = np.argsort(keys[:na], kind="mergesort")
+        for o in range(na):
+            i = act[order[o]]
+            if stable[i]:
+                if triplet_valid(i, sup[i], pos, gf, ctol, crit, 1e-12):
+                    for k in range(3):
+                        j = sup[i, k]
+                        if j >= 0:
+                            seen[i, k] = mcount[j]
+                    continue
+                stable[i] = False
+                sup[i, 0] = -1
+                sup[i, 1] = -1
+                sup[i, 2] = -1
+            for _t in range(turns_each):
+                st = sphere_turn(
+                    i,
+                    pos,
+                    gi,
+                    gf,
+                    head,
+                    nxt,
+                    prv,
+                    cell,
+                    step,
+                    ctol,
+                    crit,
+                    ids,
+                    dvec,
+                    cidx,
+                    cnrm,
+                    sidx,
+                    slam,
+                    vel,
+                    sup_out,
+                    counters,
+                    last_hit,
+                    last_pair,
+                )
+                if st == ST_STABLE or st == ST_STABLE_TRIANGLE:
+                    stable[i] = True
+                    for k in range(3):
+                        sup[i, k] = sup_out[k]
+                        j = sup_out[k]
+                        if j >= 0:
+                            seen[i, k] = mcount[j]
+                    break
+                if st == ST_MOVED or st == ST_NUDGED:
+                    mcount[i] += 1
+                if st == ST_ERROR:
+                    break
+    final_check(pos, is_base, stable, sup, gf, ctol, crit, counters)
+    return rounds
+
+
+@njit(cache=True)
+def final_check(pos, is_base, stable, sup, gf, ctol, crit, counters):
+    for i in range(pos.shape[0]):
+        if is_base[i] or not stable[i]:
+            continue
+        if not triplet_valid(i, sup[i], pos, gf, ctol, crit, 1e-12):
+            counters[4] += 1
+            stable[i] = False
+            sup[i, 0] = -1
+            sup[i, 1] = -1
+            sup[i, 2] = -1
+
+
+@njit(cache=True)
+def _landing_height(x, y, pos, present, gi, gf, head, nxt):
+    """Height at which a sphere falling vertically at ``(x, y)`` first touches a present
+    sphere (scans the whole 3 x 3 column of cells), or the floor (1/2)."""
+    nx, ny, nz = gi[0], gi[1], gi[2]
+    lx = gf[0]
+    ly = gf[1]
+    ix0 = min(int(x / gf[3]), nx - 1)
+    iy0 = min(int(y / gf[4]), ny - 1)
+    best = 0.5
+    for ddx in range(-1, 2):
+        ix = (ix0 + ddx) % nx
+        for ddy in range(-1, 2):
+            iy = (iy0 + ddy) % ny
+            for iz in range(nz):
+                j = head[(ix * ny + iy) * nz + iz]
+                while j >= 0:
+                    dx = x - pos[j, 0]
+                    dy = y - pos[j, 1]
+                    dx -= lx * np.rint(dx / lx)
+                    dy -= ly * np.rint(dy / ly)
+                    h2 = dx * dx + dy * dy
+                    if h2 < 1.0:
+                        zc = pos[j, 2] + math.sqrt(1.0 - h2)
+                        if zc > best:
+                            best = zc
+                    j = nxt[j]
+    return best
+
+
+@njit(cache=True)
+def sequential_deposit(
+    pos,
+    is_base,
+    stable,
+    sup,
+    present,
+    gi,
+    gf,
+    head,
+    nxt,
+    prv,
+    cell,
+    xy,
+    first,
+    step,
+    ctol,
+    crit,
+    max_turns,
+    seed,
+    counters,
+):
+    """Deposit spheres ``first .. N-1`` one at a time: sphere k is placed at
+    ``xy[k - first]`` at the height of its first contact on a vertical fall (exact), then
+    rolls (turns of length ``step``) until stable or ``max_turns`` turns. Only spheres
+    already at rest are present, so no mutual stabilisation can form. Returns the number
+    of spheres that did not stabilise."""
+    np.random.seed(seed)
+    n = pos.shape[0]
+    ids = np.empty(NB_CAP, dtype=np.int64)
+    dvec = np.empty((NB_CAP, 3))
+    cidx = np.empty(MAX_CONTACTS, dtype=np.int64)
+    cnrm = np.empty((MAX_CONTACTS, 3))
+    sidx = np.empty(3, dtype=np.int64)
+    slam = np.empty(3)
+    vel = np.empty(3)
+    sup_out = np.empty(3, dtype=np.int64)
+    last_hit = -np.ones(n, dtype=np.int64)
+    last_pair = -np.ones((n, 2), dtype=np.int64)
+    n_fail = 0
+    for i in range(first, n):
+        x = xy[i - first, 0]
+        y = xy[i - first, 1]
+        pos[i, 0] = x
+        pos[i, 1] = y
+        pos[i, 2] = _landing_height(x, y, pos, present, gi, gf, head, nxt)
+        present[i] = True
+        c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], gi, gf)
+        cell_insert(i, c, head, nxt, prv, cell)
+        ok = False
+        for _t in range(max_turns):
+            st = sphere_turn(
+                i,
+                pos,
+                gi,
+                gf,
+                head,
+                nxt,
+                prv,
+                cell,
+                step,
+                ctol,
+                crit,
+                ids,
+                dvec,
+                cidx,
+                cnrm,
+                sidx,
+                slam,
+                vel,
+                sup_out,
+                counters,
+                last_hit,
+                last_pair,
+            )
+            if st == ST_STABLE or st == ST_STABLE_TRIANGLE:
+                ok = True
+                for k in range(3):
+                    sup[i, k] = sup_out[k]
+                break
+            if st == ST_ERROR:
+                break
+        stable[i] = ok
+        if not ok:
+            n_fail += 1
+            sup[i, 0] = -1
+            sup[i, 1] = -1
+            sup[i, 2] = -1
+    final_check(pos, is_base, stable, sup, gf, ctol, crit, counters)
+    return n_fail

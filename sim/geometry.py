@@ -1,0 +1,200 @@
+"""Numba kernels for the drop-and-roll geometry (ALGORITHMS.md sections 1 and 5).
+
+Spheres have diameter 1 (contact distance 1, radius 1/2); gravity is ``g = (0, 0, -1)``.
+Every path a sphere follows is either the vertical fall ``x(t) = x0 - t z`` or an arc
+``x(theta) = x0 + C + P cos(theta) + Q sin(theta)`` with ``P . Q = 0`` and
+``|P| = |Q|`` (rolling on one sphere: a great circle about the support, in the vertical
+plane; rolling on two: the circle of points at fixed distances from both supports).
+First contact with a sphere along an arc is the entering root of
+``a cos(theta) + b sin(theta) + c = 0`` (closed form), on the fall the entering root of
+a quadratic.
+
+**Choice of the motion (the "cone" rule).** With the contact normals ``n_k`` (unit,
+from the support to the sphere; the floor has ``n = z``), the velocity is the projection
+of gravity on the cone of allowed motions ``{v : v . n_k >= 0}``. By Moreau's
+decomposition ``v = g + sum_k lambda_k n_k`` with ``lambda >= 0`` minimising
+``|g + N lambda|^2``: the ``lambda_k`` are the normal contact forces holding the
+weight. The optimal support has at most three contacts, so it is found by enumerating
+the contact subsets of size 0 to 3 whose least-squares forces are all positive and
+taking the one with the smallest ``|v|^2``: size 0 = fall, 1 = roll on one, 2 = roll on
+two, 3 (``v = 0``) = stable under force balance.
+
+**Stability criteria.** ``"cone"``: the weight is held by non-negative normal forces of
+three contacts (or the floor alone). ``"triangle"`` (the paper's rule): in addition, a
+sphere with three contacts whose centres' vertical projections form a triangle
+containing the sphere's centre projection is stable, even when one of them is above the
+centre (a sphere stopped mid-roll). The two agree whenever all three contacts lie below
+the centre (force balance with positive vertical normal components is then equivalent
+to the centre's projection lying in the triangle of the contact points, which is the
+triangle of the support centres shrunk about the sphere's centre).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+FLOOR_ID = -2
+TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True)
+def arc_entering_root(a, b, c, th_eps, th_max):
+    """Smallest ``theta`` in ``(th_eps, th_max]`` where ``f = a cos + b sin + c`` crosses
+    zero downwards (``f' < 0``, the gap closing); ``inf`` if none.
+
+    With ``a cos + b sin = A cos(theta - phi)`` the roots are ``phi +- acos(-c / A)``;
+    ``f'(theta) = -A sin(theta - phi)`` is negative at ``phi + acos(-c / A)`` only.
+    """
+    amp = math.sqrt(a * a + b * b)
+    if amp < 1e-300:
+        return np.inf
+    q = -c / amp
+    if q > 1.0 or q < -1.0:
+        return np.inf
+    phi = math.atan2(b, a)
+    th = phi + math.acos(q)
+    th = th - TWO_PI * math.floor(th / TWO_PI)
+    if th > th_eps and th <= th_max:
+        return th
+    return np.inf
+
+
+@njit(cache=True)
+def fall_entering_root(dx, dy, dz, t_eps, t_max):
+    """First contact (distance 1) of a sphere falling by ``t`` along ``-z`` with a sphere
+    at displacement ``-(dx, dy, dz)``: ``|d - t z|^2 = 1``; ``inf`` if none in range."""
+    if dz <= 0.0:
+        return np.inf
+    c = dx * dx + dy * dy + dz * dz - 1.0
+    disc = dz * dz - c
+    if disc < 0.0:
+        return np.inf
+    t = dz - math.sqrt(disc)
+    if t > t_eps and t <= t_max:
+        return t
+    return np.inf
+
+
+@njit(cache=True)
+def cone_select(nrm, m, lam_min, out_idx, out_lam, out_v):
+    """Project gravity on the cone allowed by ``m`` contact normals ``nrm[:m]``.
+
+    Enumerates contact subsets of size 0..3, keeps those whose least-squares contact
+    forces are all ``> lam_min``, and returns the size of the one with the smallest
+    ``|v|^2`` (ties keep the smaller subset). Writes the subset's contact indices in
+    ``out_idx``, its forces in ``out_lam`` and the velocity ``v`` in ``out_v``; returns
+    ``(size, |v|^2)``.
+    """
+    best = 1.0
+    size = 0
+    out_idx[0] = -1
+    out_idx[1] = -1
+    out_idx[2] = -1
+    out_lam[0] = 0.0
+    out_lam[1] = 0.0
+    out_lam[2] = 0.0
+    # size 1: lambda = n_z, |v|^2 = 1 - n_z^2
+    for a in range(m):
+        lam = nrm[a, 2]
+        if lam > lam_min:
+            val = 1.0 - lam * lam
+            if val < best:
+                best = val
+                size = 1
+                out_idx[0] = a
+                out_lam[0] = lam
+    # size 2: 2x2 normal equations
+    for a in range(m):
+        for b in range(a + 1, m):
+            cab = nrm[a, 0] * nrm[b, 0] + nrm[a, 1] * nrm[b, 1] + nrm[a, 2] * nrm[b, 2]
+            det = 1.0 - cab * cab
+            if det < 1e-14:
+                continue
+            la = (nrm[a, 2] - cab * nrm[b, 2]) / det
+            lb = (nrm[b, 2] - cab * nrm[a, 2]) / det
+            if la > lam_min and lb > lam_min:
+                val = 1.0 - (la * nrm[a, 2] + lb * nrm[b, 2])
+                if val < best:
+                    best = val
+                    size = 2
+                    out_idx[0] = a
+                    out_idx[1] = b
+                    out_idx[2] = -1
+                    out_lam[0] = la
+                    out_lam[1] = lb
+    # size 3: N lambda = z (Cramer)
+    if best > 0.0:
+        for a in range(m):
+            for b in range(a + 1, m):
+                for c in range(b + 1, m):
+                    ax, ay, az = nrm[a, 0], nrm[a, 1], nrm[a, 2]
+                    bx, by, bz = nrm[b, 0], nrm[b, 1], nrm[b, 2]
+                    cx, cy, cz = nrm[c, 0], nrm[c, 1], nrm[c, 2]
+                    det = (
+                        ax * (by * cz - bz * cy)
+                        - bx * (ay * cz - az * cy)
+                        + cx * (ay * bz - az * by)
+                    )
+                    if abs(det) < 1e-12:
+                        continue
+                    # columns a, b, c; rhs (0, 0, 1)
+                    la = (bx * cy - by * cx) / det
+                    lb = -(ax * cy - ay * cx) / det
+                    lc = (ax * by - ay * bx) / det
+                    if la > lam_min and lb > lam_min and lc > lam_min:
+                        best = 0.0
+                        size = 3
+                        out_idx[0] = a
+                        out_idx[1] = b
+                        out_idx[2] = c
+                        out_lam[0] = la
+                        out_lam[1] = lb
+                        out_lam[2] = lc
+                        break
+                if size == 3:
+                    break
+            if size == 3:
+                break
+    out_v[0] = 0.0
+    out_v[1] = 0.0
+    out_v[2] = -1.0
+    if size == 3:
+        out_v[2] = 0.0
+    else:
+        for k in range(size):
+            a = out_idx[k]
+            for d in range(3):
+                out_v[d] += out_lam[k] * nrm[a, d]
+    return size, best
+
+
+@njit(cache=True)
+def forces3(n1, n2, n3):
+    """Normal forces ``lambda`` with ``sum lambda_k n_k = z`` (weight held); returns
+    ``(ok, l1, l2, l3)``, ``ok`` False when the normals are (nearly) coplanar."""
+    ax, ay, az = n1[0], n1[1], n1[2]
+    bx, by, bz = n2[0], n2[1], n2[2]
+    cx, cy, cz = n3[0], n3[1], n3[2]
+    det = ax * (by * cz - bz * cy) - bx * (ay * cz - az * cy) + cx * (ay * bz - az * by)
+    if abs(det) < 1e-12:
+        return False, 0.0, 0.0, 0.0
+    la = (bx * cy - by * cx) / det
+    lb = -(ax * cy - ay * cx) / det
+    lc = (ax * by - ay * bx) / det
+    return True, la, lb, lc
+
+
+@njit(cache=True)
+def triangle_contains(e1x, e1y, e2x, e2y, e3x, e3y, eps):
+    """Whether the origin lies in the triangle with vertices ``e1, e2, e3`` (x-y plane),
+    with a tolerance ``eps`` on the (area-normalised) barycentric coordinates."""
+    area = (e2x - e1x) * (e3y - e1y) - (e2y - e1y) * (e3x - e1x)
+    if abs(area) < 1e-14:
+        return False
+    c1 = (e2x * e3y - e2y * e3x) / area
+    c2 = (e3x * e1y - e3y * e1x) / area
+    c3 = (e1x * e2y - e1y * e2x) / area
+    return c1 >= -eps and c2 >= -eps and c3 >= -eps

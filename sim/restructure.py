@@ -1,0 +1,434 @@
+"""One restructuring cycle ("shake"): dilation, Monte Carlo compression in gravity,
+collective drop and roll (the paper's section "Simulation details"; ALGORITHMS.md
+section 1).
+
+1. **Dilation**: every mobile centre ``z -> z_base + (1 + A)(z - z_base)`` with
+   ``z_base`` the highest base centre (1/2 on a flat floor without base), then, in a
+   random order, a random horizontal displacement uniform in
+   ``[-h, h] x [-h, h]``; a displacement that overlaps is halved up to
+   ``dilation_shrinks`` times, then rejected.
+2. **Monte Carlo compression**: ``mc_sweeps`` sweeps of ``N_mobile`` trial moves each
+   (sphere chosen at random); a trial displaces the sphere uniformly in a cube of side
+   ``mc_delta``, is rejected on overlap with any sphere or the floor, and accepted with
+   probability ``min(1, exp(-dz / T))``. Optional early stop (``mc_stop_window``): after
+   each window of sweeps, stop if the mean mobile height fell by less than
+   ``mc_stop_tol``.
+3. **Collective drop and roll** (`sim.drop_and_roll.collective_drop`): rounds in order
+   of increasing height; every unstable sphere takes one step of at most ``drop_step``
+   along its path of steepest descent against the current positions of all others.
+
+All randomness comes from ``numpy.random.SeedSequence(seed)``: one child seed per
+stage, so a cycle is reproducible bit for bit.
+"""
+
+# numba kernels draw from numba's own generator (legacy np.random API inside @njit), seeded
+# explicitly from a numpy SeedSequence per stage:
+# ruff: noqa: NPY002
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from . import drop_and_roll as dr
+from .cells import build_cells, cell_update, make_grid, overlaps_any
+from .invariants import check_packing
+from .packing import NO_SUPPORT, Packing
+
+__all__ = ["RestructureParams", "CycleInfo", "restructure"]
+
+_STABILITY = {"cone": dr.CRIT_CONE, "triangle": dr.CRIT_TRIANGLE}
+_DROP_ORDERS = ("collective", "one_at_a_time")
+
+
+@dataclasses.dataclass(frozen=True)
+class RestructureParams:
+    """Every knob of a restructuring cycle (validated at construction).
+
+    **Arguments:**
+
+    - `amplitude`: shaking amplitude A of the dilation ``z -> z_b + (1 + A)(z - z_b)``
+      (``>= 0``). The paper does not give its values; A mainly sets the steady-state
+      Phi (the feasibility study: A = 0.1 -> 0.575, 0.3 -> 0.55, 0.5 -> 0.54).
+    - `horizontal_amplitude`: half-width h of the uniform random horizontal
+      displacement; ``None`` means ``h = A / 2`` (a choice: the paper only says the
+      horizontal moves accompany the dilation).
+    - `dilation_shrinks`: how many times an overlapping horizontal move is halved
+      before it is rejected.
+    - `mc_temperature`: T of the Metropolis acceptance ``min(1, exp(-dz / T))`` (> 0).
+    - `mc_delta`: side of the cube of trial displacements (> 0).
+    - `mc_sweeps`: maximum number of MC sweeps (``N_mobile`` trials each, ``>= 0``).
+    - `mc_stop_window`, `mc_stop_tol`: stop the MC early when the mean mobile height
+      falls by less than `mc_stop_tol` over `mc_stop_window` sweeps (0 disables).
+    - `drop_step`: largest move of one sphere in one round of the drop and roll
+      (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
+      barely depend on it (ALGORITHMS.md section 5).
+    - `contact_tol`: gap below which two spheres (or a sphere and the floor) are in
+      contact during the drop and roll (>= 0).
+    - `max_rounds`: step budget of the drop and roll; spheres still unstable after it
+      are kept with ``stable = False`` and counted.
+    - `stability`: ``"triangle"`` (the paper: the centre projects inside the triangle
+      of the three supports) or ``"cone"`` (weight held by non-negative normal forces).
+    - `drop_order`: ``"collective"`` (one step per unstable sphere per round: moving
+      spheres support each other, which makes bridges) or ``"one_at_a_time"`` (each
+      unstable sphere, in height order, is run to rest before the next; a diagnostic
+      variant).
+    - `max_turns_each`: turn budget per sphere per round in ``"one_at_a_time"`` mode.
+    """
+
+    amplitude: float = 0.3
+    horizontal_amplitude: float | None = None
+    dilation_shrinks: int = 4
+    mc_temperature: float = 0.02
+    mc_delta: float = 0.1
+    mc_sweeps: int = 300
+    mc_stop_window: int = 0
+    mc_stop_tol: float = 1e-4
+    drop_step: float = 0.05
+    contact_tol: float = 1e-6
+    max_rounds: int = 20000
+    stability: str = "triangle"
+    drop_order: str = "collective"
+    max_turns_each: int = 100000
+
+    def __post_init__(self) -> None:
+        def num(name: str, lo: float, strict: bool) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"RestructureParams.{name} must be a number, got {v!r}")
+            v = float(v)
+            if not math.isfinite(v) or (v <= lo if strict else v < lo):
+                op = ">" if strict else ">="
+                raise ValueError(f"RestructureParams.{name} must be finite and {op} {lo}, got {v}")
+
+        def integer(name: str, lo: int) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ValueError(f"RestructureParams.{name} must be an integer >= {lo}, got {v!r}")
+
+        num("amplitude", 0.0, False)
+        if self.horizontal_amplitude is not None:
+            num("horizontal_amplitude", 0.0, False)
+        integer("dilation_shrinks", 0)
+        num("mc_temperature", 0.0, True)
+        num("mc_delta", 0.0, True)
+        integer("mc_sweeps", 0)
+        integer("mc_stop_window", 0)
+        num("mc_stop_tol", 0.0, False)
+        num("drop_step", 0.0, True)
+        num("contact_tol", 0.0, False)
+        integer("max_rounds", 1)
+        integer("max_turns_each", 1)
+        if self.mc_delta > 1.0:
+            raise ValueError(f"RestructureParams.mc_delta must be <= 1, got {self.mc_delta}")
+        if self.drop_step > 1.0:
+            raise ValueError(f"RestructureParams.drop_step must be <= 1, got {self.drop_step}")
+        if self.contact_tol > 1e-3:
+            raise ValueError(
+                f"RestructureParams.contact_tol must be <= 1e-3 d, got {self.contact_tol}"
+            )
+        if self.stability not in _STABILITY:
+            raise ValueError(
+                f"RestructureParams.stability must be one of {sorted(_STABILITY)}, "
+                f"got {self.stability!r}"
+            )
+        if self.drop_order not in _DROP_ORDERS:
+            raise ValueError(
+                f"RestructureParams.drop_order must be one of {_DROP_ORDERS}, "
+                f"got {self.drop_order!r}"
+            )
+
+    @property
+    def horizontal(self) -> float:
+        """The horizontal half-width actually used (``A / 2`` when not set)."""
+        if self.horizontal_amplitude is None:
+            return 0.5 * float(self.amplitude)
+        return float(self.horizontal_amplitude)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable dict of every field."""
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | str) -> RestructureParams:
+        """Inverse of `to_dict` (also accepts its JSON string); unknown keys raise."""
+        if isinstance(data, (str, bytes)):
+            data = json.loads(data)
+        if not isinstance(data, dict):
+            raise ValueError(f"RestructureParams.from_dict: expected a dict, got {type(data)}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"RestructureParams.from_dict: unknown field(s) {unknown}")
+        return cls(**data)
+
+
+@dataclasses.dataclass(frozen=True)
+class CycleInfo:
+    """Diagnostics of one cycle (`restructure(..., return_info=True)`).
+
+    - `n_unstable`: mobile spheres not stabilised within the step budget.
+    - `rounds`: drop-and-roll rounds used (``max_rounds`` means the budget ran out).
+    - `t_dilation`, `t_compression`, `t_drop`: wall-clock seconds of the stages.
+    - `horizontal_acceptance`: accepted (possibly shrunk) horizontal moves / mobile.
+    - `mc_acceptance`: accepted / attempted MC trials; `mc_sweeps_done`.
+    - `n_guard`, `n_nudges`, `n_stalled`, `n_triangle_only`, `n_final_invalid`,
+      `n_turns`: engine counters (`sim.drop_and_roll`): overlap-guard bisections,
+      degeneracy nudges, zero-length moves, stabilisations by the triangle rule that
+      force balance would reject, triplets that failed the final check, turns taken.
+    """
+
+    n_unstable: int
+    rounds: int
+    t_dilation: float
+    t_compression: float
+    t_drop: float
+    horizontal_acceptance: float
+    mc_acceptance: float
+    mc_sweeps_done: int
+    n_guard: int
+    n_nudges: int
+    n_stalled: int
+    n_triangle_only: int
+    n_final_invalid: int
+    n_turns: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@njit(cache=True)
+def _horizontal_moves(pos, order, gi, gf, head, nxt, prv, cell, h, shrinks, seed):
+    np.random.seed(seed)
+    acc = 0
+    for o in range(order.shape[0]):
+        i = order[o]
+        dx = h * (2.0 * np.random.random() - 1.0)
+        dy = h * (2.0 * np.random.random() - 1.0)
+        for _k in range(shrinks + 1):
+            x = pos[i, 0] + dx
+            y = pos[i, 1] + dy
+            x -= gf[0] * math.floor(x / gf[0])
+            y -= gf[1] * math.floor(y / gf[1])
+            if x >= gf[0]:
+                x = 0.0
+            if y >= gf[1]:
+                y = 0.0
+            if not overlaps_any(i, x, y, pos[i, 2], pos, gi, gf, head, nxt, 1.0):
+                pos[i, 0] = x
+                pos[i, 1] = y
+                cell_update(i, pos, gi, gf, head, nxt, prv, cell)
+                acc += 1
+                break
+            dx *= 0.5
+            dy *= 0.5
+    return acc
+
+
+@njit(cache=True)
+def _mc_compress(pos, mobile, gi, gf, head, nxt, prv, cell, delta, temp, sweeps, window, tol, seed):
+    np.random.seed(seed)
+    nm = mobile.shape[0]
+    acc = 0
+    tried = 0
+    done = 0
+    zsum = 0.0
+    for a in range(nm):
+        zsum += pos[mobile[a], 2]
+    z_ref = zsum / max(nm, 1)
+    for sw in range(sweeps):
+        for _t in range(nm):
+            i = mobile[np.random.randint(0, nm)]
+            dx = delta * (np.random.random() - 0.5)
+            dy = delta * (np.random.random() - 0.5)
+            dz = delta * (np.random.random() - 0.5)
+            u = np.random.random()
+            tried += 1
+            z = pos[i, 2] + dz
+            if z < 0.5:
+                continue
+            if dz > 0.0 and u >= math.exp(-dz / temp):
+                continue
+            x = pos[i, 0] + dx
+            y = pos[i, 1] + dy
+            x -= gf[0] * math.floor(x / gf[0])
+            y -= gf[1] * math.floor(y / gf[1])
+            if x >= gf[0]:
+                x = 0.0
+            if y >= gf[1]:
+                y = 0.0
+            if overlaps_any(i, x, y, z, pos, gi, gf, head, nxt, 1.0):
+                continue
+            pos[i, 0] = x
+            pos[i, 1] = y
+            pos[i, 2] = z
+            cell_update(i, pos, gi, gf, head, nxt, prv, cell)
+            acc += 1
+        done = sw + 1
+        if window > 0 and done % window == 0:
+            zsum = 0.0
+            for a in range(nm):
+                zsum += pos[mobile[a], 2]
+            zm = zsum / max(nm, 1)
+            if z_ref - zm < tol:
+                break
+            z_ref = zm
+    return acc, tried, done
+
+
+def _seeds(seed: Any, k: int) -> list[int]:
+    ss = np.random.SeedSequence(seed)
+    return [int(c.generate_state(1, dtype=np.uint32)[0]) for c in ss.spawn(k)]
+
+
+def _require_unit(packing: Packing, where: str) -> None:
+    if not np.all(packing.diameters == 1.0):
+        raise ValueError(f"{where}: the simulator supports unit diameters only")
+
+
+def restructure(
+    packing: Packing,
+    params: RestructureParams | None = None,
+    *,
+    seed: Any,
+    check: bool = False,
+    return_info: bool = False,
+) -> Packing | tuple[Packing, CycleInfo]:
+    """One restructuring cycle of `packing` (see the module docstring).
+
+    Returns the new `Packing` (base unchanged; every mobile sphere's supporting triplet
+    recorded during the drop and roll, ``stable = False`` and ``NO_SUPPORT`` for those
+    not stabilised within ``params.max_rounds``), and with ``return_info=True`` also a
+    `CycleInfo`. ``check=True`` runs `sim.check_packing` on the result and raises
+    `sim.invariants.PackingInvariantError` on a violation.
+    """
+    if params is None:
+        params = RestructureParams()
+    if not isinstance(params, RestructureParams):
+        raise TypeError(f"restructure: params must be a RestructureParams, got {type(params)}")
+    if not isinstance(packing, Packing):
+        raise TypeError(f"restructure: packing must be a Packing, got {type(packing)}")
+    _require_unit(packing, "restructure")
+    s_dil, s_mc, s_drop = _seeds(seed, 3)
+    pos = packing.wrapped_points()
+    is_base = np.array(packing.is_base)
+    mobile = np.flatnonzero(~is_base).astype(np.int64)
+    lx, ly = packing.lx, packing.ly
+    z_base = float(pos[is_base, 2].max()) if np.any(is_base) else 0.5
+
+    # ---- 1. dilation
+    t0 = time.perf_counter()
+    a = float(params.amplitude)
+    pos[mobile, 2] = z_base + (1.0 + a) * (pos[mobile, 2] - z_base)
+    h = params.horizontal
+    zmin = float(pos[:, 2].min()) - 0.5
+    zmax = float(pos[:, 2].max()) + 1.0
+    present = np.ones(packing.n, dtype=bool)
+    # each stage gets cells just wider than contact + its largest single move
+    gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + h * math.sqrt(2.0) + 1e-9)
+    head, nxt, prv, cell = build_cells(pos, present, gi, gf)
+    rng = np.random.default_rng(s_dil)
+    order = rng.permutation(mobile).astype(np.int64)
+    h_acc = 0
+    if h > 0 and mobile.size:
+        h_acc = _horizontal_moves(
+            pos, order, gi, gf, head, nxt, prv, cell, h, params.dilation_shrinks, s_dil
+        )
+    t1 = time.perf_counter()
+
+    # ---- 2. Monte Carlo compression
+    acc, tried, done = 0, 0, 0
+    gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + params.mc_delta * math.sqrt(3.0) / 2.0 + 1e-9)
+    head, nxt, prv, cell = build_cells(pos, present, gi, gf)
+    if params.mc_sweeps > 0 and mobile.size:
+        acc, tried, done = _mc_compress(
+            pos,
+            mobile,
+            gi,
+            gf,
+            head,
+            nxt,
+            prv,
+            cell,
+            params.mc_delta,
+            params.mc_temperature,
+            params.mc_sweeps,
+            params.mc_stop_window,
+            params.mc_stop_tol,
+            s_mc,
+        )
+    t2 = time.perf_counter()
+
+    # ---- 3. collective drop and roll
+    zmin = float(pos[:, 2].min()) - 0.5
+    zmax = float(pos[:, 2].max()) + 1.0
+    gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + params.drop_step + params.contact_tol + 1e-9)
+    head, nxt, prv, cell = build_cells(pos, present, gi, gf)
+    stable = np.array(is_base)
+    sup = np.full((packing.n, 3), NO_SUPPORT, dtype=np.int64)
+    counters = np.zeros(dr.N_COUNTERS, dtype=np.int64)
+    turns_each = 1 if params.drop_order == "collective" else params.max_turns_each
+    rounds = dr.collective_drop(
+        pos,
+        is_base,
+        stable,
+        sup,
+        gi,
+        gf,
+        head,
+        nxt,
+        prv,
+        cell,
+        params.drop_step,
+        params.contact_tol,
+        _STABILITY[params.stability],
+        params.max_rounds,
+        turns_each,
+        s_drop,
+        counters,
+    )
+    t3 = time.perf_counter()
+    if counters[5]:
+        raise RuntimeError(f"restructure: neighbour buffer overflow ({counters[5]} times)")
+
+    out = Packing(
+        points=pos,
+        box=[lx, ly, float(pos[:, 2].max()) + 0.5, 0, 0, 0],
+        supports=sup,
+        is_base=is_base,
+        stable=stable,
+        diameters=packing.diameters,
+    )
+    if check:
+        check_packing(
+            out, contact_tol=params.contact_tol, criterion=params.stability
+        ).raise_if_failed("restructure")
+    if not return_info:
+        return out
+    nmob = max(int(mobile.size), 1)
+    info = CycleInfo(
+        n_unstable=out.n_unstable,
+        rounds=int(rounds),
+        t_dilation=t1 - t0,
+        t_compression=t2 - t1,
+        t_drop=t3 - t2,
+        horizontal_acceptance=h_acc / nmob,
+        mc_acceptance=acc / tried if tried else 0.0,
+        mc_sweeps_done=int(done),
+        n_guard=int(counters[0]),
+        n_nudges=int(counters[1]),
+        n_stalled=int(counters[2]),
+        n_triangle_only=int(counters[3]),
+        n_final_invalid=int(counters[4]),
+        n_turns=int(counters[6]),
+    )
+    return out, info

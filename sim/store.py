@@ -1,0 +1,477 @@
+"""The run store: one HDF5 file per chain, appended and flushed configuration by
+configuration, resumable after a kill with nothing lost or duplicated.
+
+Layout of a run file (format ``bridgestat.run``, version 1)::
+
+    /                      attrs: format, format_version, created, settings (JSON),
+                                  params (JSON of RestructureParams.to_dict()),
+                                  rng (JSON: the seeding scheme), commit (JSON)
+    /configs/000000 ...    one group per stored configuration: the Packing arrays
+                           (Packing.write_hdf5_group) + attrs phi, Z, cycle, n_unstable,
+                           cycle_seed
+    /series/phi, Z, n_unstable, wall_s
+                           one entry per cycle (index 0 = the initial deposit)
+    /state/a, /state/b     two checkpoint slots holding the chain's current packing
+
+**Commit protocol.** All progress is recorded by a single JSON attribute, ``commit``
+(``n_cycles``, ``n_configs``, the active state slot and its cycle, the chain's phase and
+its decisions: warm-up length, measured autocorrelation time, spacing, next sample).
+Each cycle writes, in this order: its series entries (beyond the committed length),
+the new configuration group (if the cycle is sampled), the packing into the *inactive*
+state slot (datasets of fixed shape, overwritten in place: raw data only, the file
+never grows), then the new ``commit`` attribute, then ``flush``. A kill before the
+commit leaves the previous commit valid: series entries beyond ``n_cycles`` are
+ignored, configuration groups beyond ``n_configs`` are deleted when the file is opened
+again, and the active slot was not touched. The chain is then resumed from the state
+slot: because cycle ``k`` draws its randomness from ``SeedSequence([seed, 0, k])``
+only (see `cycle_seed`), the resumed chain is identical, bit for bit, to an
+uninterrupted one.
+
+HDF5 itself is not journaled: a kill *inside* a metadata write (a few milliseconds per
+cycle, against the seconds a cycle takes) can in principle damage the file; such a
+file is reported as truncated / unreadable, never silently used. Files are written
+with the default (earliest) HDF5 format bounds, which carry no "open for writing"
+flag, so a killed writer does not lock the file for readers.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any, overload
+
+import numpy as np
+
+from .packing import Packing
+
+FORMAT_NAME = "bridgestat.run"
+FORMAT_VERSION = 1
+
+#: Seeding scheme, stored with every run (the "RNG state" needed to resume).
+RNG_SCHEME = {
+    "generator": "numpy.random.SeedSequence",
+    "deposit": "SeedSequence([seed, 1]).generate_state(1, uint64)[0] >> 1",
+    "cycle": "SeedSequence([seed, 0, k]).generate_state(1, uint64)[0] >> 1 for cycle k >= 1",
+}
+
+_SERIES = {"phi": np.float64, "Z": np.float64, "n_unstable": np.int64, "wall_s": np.float64}
+_SERIES_CHUNK = 1024
+
+
+class RunFileError(ValueError):
+    """A file that is not a bridgestat run, or a truncated / damaged one."""
+
+
+def _seed_int(entropy: list[int]) -> int:
+    return int(np.random.SeedSequence(entropy).generate_state(1, dtype=np.uint64)[0] >> 1)
+
+
+def deposit_seed(seed: int) -> int:
+    """Seed of the initial deposit of the chain with master seed `seed` (fits int64)."""
+    return _seed_int([int(seed), 1])
+
+
+def cycle_seed(seed: int, k: int) -> int:
+    """Seed of restructuring cycle ``k >= 1`` of the chain with master seed `seed`.
+
+    Depends on ``(seed, k)`` only, so a chain resumed at any cycle repeats exactly what
+    an uninterrupted chain does."""
+    return _seed_int([int(seed), 0, int(k)])
+
+
+def _config_name(k: int) -> str:
+    return f"{k:06d}"
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+
+
+def _open_h5(path: Path, mode: str) -> Any:
+    import h5py
+
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file")
+    try:
+        # readers take no lock, so a run can be inspected while its chain is writing it
+        # (best effort: the reader sees the state at the writer's last flush)
+        lock = False if mode == "r" else None
+        return h5py.File(path, mode, libver="earliest", locking=lock)
+    except OSError as exc:
+        msg = str(exc)
+        if not _looks_like_hdf5(path):
+            raise RunFileError(f"{path}: not a bridgestat run (not an HDF5 file)") from None
+        if "truncat" in msg.lower() or "eof" in msg.lower():
+            raise RunFileError(f"{path}: truncated: the HDF5 file is cut short ({msg})") from None
+        raise RunFileError(f"{path}: cannot open the run file ({msg})") from None
+
+
+def _looks_like_hdf5(path: Path) -> bool:
+    # The HDF5 signature sits at offset 0, 512, 1024, ... (user block).
+    sig = b"\x89HDF\r\n\x1a\n"
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as fh:
+            off = 0
+            while off + 8 <= size:
+                fh.seek(off)
+                if fh.read(8) == sig:
+                    return True
+                off = 512 if off == 0 else 2 * off
+    except OSError:
+        return False
+    return False
+
+
+def _check_format(fh: Any, path: Path) -> None:
+    fmt = fh.attrs.get("format")
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode()
+    if fmt != FORMAT_NAME:
+        raise RunFileError(
+            f"{path}: not a bridgestat run (format attribute {fmt!r}, expected {FORMAT_NAME!r})"
+        )
+    ver = int(fh.attrs.get("format_version", -1))
+    if ver != FORMAT_VERSION:
+        raise RunFileError(
+            f"{path}: unsupported bridgestat run format version {ver} (this code reads "
+            f"{FORMAT_VERSION})"
+        )
+    if "commit" not in fh.attrs:
+        raise RunFileError(f"{path}: truncated: no commit record (killed while being created)")
+
+
+def _json_attr(fh: Any, name: str, path: Path) -> Any:
+    raw = fh.attrs.get(name)
+    if raw is None:
+        raise RunFileError(f"{path}: truncated: attribute {name!r} missing")
+    if isinstance(raw, bytes):
+        raw = raw.decode()
+    try:
+        return json.loads(str(raw))
+    except json.JSONDecodeError as exc:
+        raise RunFileError(f"{path}: damaged attribute {name!r} ({exc})") from None
+
+
+def _write_slot(group: Any, packing: Packing, cycle: int, cache: dict[str, Any]) -> None:
+    """Write `packing` into a state slot, in place when the datasets already exist
+    (`cache` holds the slot's open dataset handles: h5py lookups are slow)."""
+    for name, arr in packing.to_arrays().items():
+        ds = cache.get(name)
+        if ds is None and name in group:
+            ds = group[name]
+        if ds is not None and ds.shape == arr.shape and ds.dtype == arr.dtype:
+            ds.write_direct(np.ascontiguousarray(arr))
+        else:
+            if name in group:
+                del group[name]
+            ds = group.create_dataset(name, data=arr)  # contiguous: in-place overwrites later
+        cache[name] = ds
+    group.attrs["cycle"] = int(cycle)
+
+
+class RunWriter:
+    """Appends cycles and configurations to a run file (see the module docstring).
+
+    Use `RunWriter.create` for a new file and `RunWriter.open` to resume one; the
+    chain driver (`sim.chain.run_chain`) is the only intended caller.
+    """
+
+    def __init__(self, path: Path, fh: Any, commit: dict[str, Any]) -> None:
+        self.path = path
+        self._fh = fh
+        self.commit = dict(commit)
+        self.settings: dict[str, Any] = _json_attr(fh, "settings", path)
+        self.params: dict[str, Any] = _json_attr(fh, "params", path)
+        self._cache: dict[str, dict[str, Any]] = {"a": {}, "b": {}, "series": {}}
+
+    # ------------------------------------------------------------------ creation
+    @classmethod
+    def create(
+        cls,
+        path: str | os.PathLike[str],
+        *,
+        settings: Mapping[str, Any],
+        params: Mapping[str, Any],
+        initial: Packing,
+        observables: Mapping[str, float],
+        commit: Mapping[str, Any],
+    ) -> RunWriter:
+        """Create a new run file holding the initial deposit as cycle 0.
+
+        Refuses to touch an existing file (`FileExistsError`)."""
+        import h5py
+
+        path = Path(path)
+        if path.exists():
+            raise FileExistsError(f"{path} exists; a run file is never overwritten")
+        fh = h5py.File(path, "x", libver="earliest")
+        try:
+            fh.attrs["format"] = FORMAT_NAME
+            fh.attrs["format_version"] = FORMAT_VERSION
+            fh.attrs["created"] = _now()
+            fh.attrs["settings"] = json.dumps(dict(settings), sort_keys=True)
+            fh.attrs["params"] = json.dumps(dict(params), sort_keys=True)
+            fh.attrs["rng"] = json.dumps(RNG_SCHEME, sort_keys=True)
+            fh.create_group("configs")
+            ser = fh.create_group("series")
+            for name, dt in _SERIES.items():
+                ser.create_dataset(
+                    name, shape=(_SERIES_CHUNK,), maxshape=(None,), dtype=dt, chunks=True
+                )
+            st = fh.create_group("state")
+            st.create_group("a")
+            st.create_group("b")
+            self = cls.__new__(cls)
+            self.path, self._fh = path, fh
+            self.settings, self.params = dict(settings), dict(params)
+            self._cache = {"a": {}, "b": {}, "series": {}}
+            self.commit = {"n_cycles": 0, "n_configs": 0, "state_slot": "b", "state_cycle": -1}
+            self._put_series(0, observables)
+            _write_slot(st["a"], initial, 0, self._cache["a"])
+            new = dict(commit)
+            new.update(n_cycles=1, n_configs=0, state_slot="a", state_cycle=0)
+            self._commit(new)
+        except BaseException:
+            fh.close()
+            raise
+        return self
+
+    @classmethod
+    def open(cls, path: str | os.PathLike[str]) -> RunWriter:
+        """Open an existing run for appending; drops anything written after the last
+        commit (a configuration group half-written when the writer was killed)."""
+        path = Path(path)
+        fh = _open_h5(path, "r+")
+        try:
+            _check_format(fh, path)
+            commit = _json_attr(fh, "commit", path)
+            self = cls(path, fh, commit)
+            n_cfg = int(commit["n_configs"])
+            for name in list(fh["configs"].keys()):
+                if not name.isdigit() or int(name) >= n_cfg:
+                    del fh["configs"][name]  # uncommitted leftover of a kill
+            for k in range(n_cfg):
+                if _config_name(k) not in fh["configs"]:
+                    raise RunFileError(f"{path}: truncated: committed configuration {k} missing")
+            fh.flush()
+        except BaseException:
+            fh.close()
+            raise
+        return self
+
+    # ------------------------------------------------------------------ state
+    def state(self) -> tuple[Packing, int]:
+        """The chain's current packing and its cycle (from the active state slot)."""
+        slot = self._fh["state"][self.commit["state_slot"]]
+        pk = Packing.read_hdf5_group(slot)
+        cyc = int(slot.attrs["cycle"])
+        if cyc != int(self.commit["state_cycle"]):
+            raise RunFileError(
+                f"{self.path}: damaged: state slot holds cycle {cyc}, commit says "
+                f"{self.commit['state_cycle']}"
+            )
+        return pk, cyc
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The committed per-cycle series (index = cycle)."""
+        n = int(self.commit["n_cycles"])
+        return {k: self._fh["series"][k][:n] for k in _SERIES}
+
+    def config_cycles(self) -> np.ndarray:
+        n = int(self.commit["n_configs"])
+        return np.array(
+            [int(self._fh["configs"][_config_name(k)].attrs["cycle"]) for k in range(n)],
+            dtype=np.int64,
+        )
+
+    # ------------------------------------------------------------------ appending
+    def _put_series(self, cycle: int, obs: Mapping[str, float]) -> None:
+        cache = self._cache["series"]
+        for name, dt in _SERIES.items():
+            ds = cache.get(name)
+            if ds is None:
+                ds = cache[name] = self._fh["series"][name]
+            if ds.shape[0] <= cycle:
+                ds.resize(((cycle // _SERIES_CHUNK + 1) * _SERIES_CHUNK,))
+            ds[cycle] = dt(obs.get(name, np.nan if dt is np.float64 else -1))
+
+    def _commit(self, commit: Mapping[str, Any]) -> None:
+        self._fh.attrs["commit"] = json.dumps(dict(commit), sort_keys=True)
+        self._fh.flush()
+        self.commit = dict(commit)
+
+    def append_cycle(
+        self,
+        cycle: int,
+        packing: Packing,
+        obs: Mapping[str, float],
+        *,
+        store: bool,
+        commit: Mapping[str, Any],
+    ) -> None:
+        """Record cycle `cycle` (its series entries, the state, and -- if `store` -- a new
+        configuration), then commit `commit` (merged with the counters) and flush."""
+        if cycle != int(self.commit["state_cycle"]) + 1:
+            raise ValueError(
+                f"append_cycle: cycle {cycle} does not follow the stored state "
+                f"(cycle {self.commit['state_cycle']})"
+            )
+        self._put_series(cycle, obs)
+        n_cfg = int(self.commit["n_configs"])
+        if store:
+            grp = self._fh["configs"].create_group(_config_name(n_cfg))
+            packing.write_hdf5_group(grp)
+            for key in ("phi", "Z"):
+                grp.attrs[key] = float(obs[key])
+            grp.attrs["n_unstable"] = int(obs["n_unstable"])
+            grp.attrs["cycle"] = int(cycle)
+            grp.attrs["cycle_seed"] = str(cycle_seed(self.settings["seed"], cycle))
+            n_cfg += 1
+        slot = "b" if self.commit["state_slot"] == "a" else "a"
+        _write_slot(self._fh["state"][slot], packing, cycle, self._cache[slot])
+        new = dict(commit)
+        new.update(n_cycles=cycle + 1, n_configs=n_cfg, state_slot=slot, state_cycle=cycle)
+        self._commit(new)
+
+    def update_commit(self, **changes: Any) -> None:
+        new = dict(self.commit)
+        new.update(changes)
+        self._commit(new)
+
+    def update_settings(self, **changes: Any) -> None:
+        """Change settings that do not alter what is stored (e.g. the target count)."""
+        self.settings.update(changes)
+        self._fh.attrs["settings"] = json.dumps(self.settings, sort_keys=True)
+        self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh:
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> RunWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class Run(Sequence[Packing]):
+    """A stored run, read by `load_run`: a sequence of its configurations (Packing),
+    read lazily from the file, plus the run's metadata.
+
+    **Attributes:**
+
+    - `params`: the `RestructureParams` of the run as a dict (``to_dict``), or the
+      `sim.RestructureParams` object via `restructure_params()`.
+    - `settings`: the chain settings (n, lx, ly, seed, configs, every, warm-up rules...).
+    - `phi`, `Z`, `n_unstable`, `cycles`: per-configuration arrays.
+    - `series`: per-cycle arrays (``phi``, ``Z``, ``n_unstable``, ``wall_s``;
+      index 0 = the initial deposit).
+    - `warmup_cycles`, `tau_phi`, `spacing`, `phase`: the chain's decisions.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        path = Path(path)
+        self.path = path
+        with _open_h5(path, "r") as fh:
+            _check_format(fh, path)
+            self.commit = _json_attr(fh, "commit", path)
+            self.settings = _json_attr(fh, "settings", path)
+            self.params = _json_attr(fh, "params", path)
+            self.rng = _json_attr(fh, "rng", path)
+            self.created = str(fh.attrs.get("created", ""))
+            n = int(self.commit["n_configs"])
+            phi, z, nu, cyc = [], [], [], []
+            for k in range(n):
+                name = _config_name(k)
+                if name not in fh["configs"]:
+                    raise RunFileError(f"{path}: truncated: committed configuration {k} missing")
+                a = fh["configs"][name].attrs
+                phi.append(float(a["phi"]))
+                z.append(float(a["Z"]))
+                nu.append(int(a["n_unstable"]))
+                cyc.append(int(a["cycle"]))
+            nc = int(self.commit["n_cycles"])
+            if any(fh["series"][k].shape[0] < nc for k in _SERIES):
+                raise RunFileError(f"{path}: truncated: series shorter than {nc} cycles")
+            self.series = {k: fh["series"][k][:nc] for k in _SERIES}
+        self.phi = np.array(phi, dtype=np.float64)
+        self.Z = np.array(z, dtype=np.float64)
+        self.n_unstable = np.array(nu, dtype=np.int64)
+        self.cycles = np.array(cyc, dtype=np.int64)
+        self._n = n
+
+    # decisions of the chain
+    @property
+    def phase(self) -> str:
+        return str(self.commit.get("phase", ""))
+
+    @property
+    def warmup_cycles(self) -> int | None:
+        return self.commit.get("warmup_cycles")
+
+    @property
+    def tau_phi(self) -> float | None:
+        """Integrated autocorrelation time of Phi (cycles) that set the spacing."""
+        return self.commit.get("tau_phi")
+
+    @property
+    def tau_phi_final(self) -> float | None:
+        """Integrated autocorrelation time of Phi over the whole sampled part."""
+        return self.commit.get("tau_phi_final")
+
+    @property
+    def spacing(self) -> int | None:
+        return self.commit.get("spacing")
+
+    @property
+    def seed(self) -> int:
+        return int(self.settings["seed"])
+
+    def restructure_params(self) -> Any:
+        """The run's parameters as a `sim.RestructureParams`."""
+        from . import RestructureParams  # type: ignore[attr-defined]
+
+        return RestructureParams.from_dict(self.params)
+
+    def __len__(self) -> int:
+        return self._n
+
+    @overload
+    def __getitem__(self, k: int) -> Packing: ...
+    @overload
+    def __getitem__(self, k: slice) -> list[Packing]: ...
+    def __getitem__(self, k: int | slice) -> Packing | list[Packing]:
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(self._n))]
+        k = int(k)
+        if k < 0:
+            k += self._n
+        if not 0 <= k < self._n:
+            raise IndexError(f"{self.path}: configuration {k} out of range (0..{self._n - 1})")
+        with _open_h5(self.path, "r") as fh:
+            return Packing.read_hdf5_group(fh["configs"][_config_name(k)])
+
+    def __iter__(self) -> Iterator[Packing]:
+        with _open_h5(self.path, "r") as fh:
+            for k in range(self._n):
+                yield Packing.read_hdf5_group(fh["configs"][_config_name(k)])
+
+    def __repr__(self) -> str:
+        return (
+            f"Run({str(self.path)!r}, configs={self._n}, phase={self.phase!r}, "
+            f"n={self.settings.get('n')}, seed={self.settings.get('seed')})"
+        )
+
+
+def load_run(path: str | os.PathLike[str]) -> Run:
+    """Open a stored run: a sequence (len = stored configurations) of `Packing`, with the
+    run's parameters (`.params`), per-configuration `.phi`, `.Z`, `.cycles` and the
+    chain's metadata (`Run`). Raises `RunFileError` for a foreign ("not a bridgestat
+    run") or truncated file, `FileNotFoundError` when there is no file."""
+    return Run(path)

@@ -1,0 +1,103 @@
+"""One restructuring cycle (sim.restructure) and its parameters."""
+
+import json
+
+import numpy as np
+import pytest
+
+import sim
+
+
+@pytest.fixture(scope="module")
+def dep():
+    return sim.deposit(250, lx=6.0, ly=6.0, seed=5)
+
+
+@pytest.fixture(scope="module")
+def cycled(dep):
+    p = dep
+    infos = []
+    for c in range(2):
+        p, info = sim.restructure(
+            p, sim.RestructureParams(), seed=[1, c], check=True, return_info=True
+        )
+        infos.append(info)
+    return p, infos
+
+
+def test_cycle_invariants(cycled, dep):
+    p, infos = cycled
+    rep = sim.check_packing(p)
+    assert rep.ok, rep
+    assert rep.n_unstable == infos[-1].n_unstable == p.n_unstable
+    assert np.array_equal(p.points[p.is_base], dep.points[dep.is_base])
+    assert p.n == dep.n
+    for info in infos:
+        assert info.rounds < sim.RestructureParams().max_rounds
+        assert info.mc_sweeps_done == 300
+        assert 0.0 < info.mc_acceptance < 1.0
+        assert info.t_dilation >= 0 and info.t_compression > 0 and info.t_drop > 0
+
+
+def test_triplet_contacts_are_contacts(cycled):
+    """Every recorded support touches its sphere; contacts outside any triplet are rare
+    (ALGORITHMS.md section 5: ~1 %), which makes Z ~ 6 - 2M/N."""
+    p, _ = cycled
+    pairs = {tuple(x) for x in sim.contacts(p, tol=1e-6)}
+    trip = set()
+    for i in np.flatnonzero(p.stable & ~p.is_base):
+        for j in p.supports[i]:
+            if j >= 0:
+                trip.add((min(i, j), max(i, j)))
+    assert trip <= pairs
+    extra = [c for c in pairs - trip if not (p.is_base[c[0]] and p.is_base[c[1]])]
+    assert len(extra) / len(pairs) < 0.05
+
+
+def test_collective_drop_makes_mutual_stabilisations(cycled):
+    p, _ = cycled
+    # the feasibility study: 0.83-0.87 of spheres in a mutual pair; a sequential
+    # deposit has none
+    assert sim.mutual_fraction(p) > 0.5
+
+
+def test_one_at_a_time_makes_fewer_bridges(dep):
+    pr = sim.RestructureParams(drop_order="one_at_a_time")
+    q = sim.restructure(dep, pr, seed=9, check=True)
+    c = sim.restructure(dep, sim.RestructureParams(), seed=9, check=True)
+    assert sim.mutual_fraction(q) < sim.mutual_fraction(c) - 0.1
+
+
+def test_restructure_reproducible_bit_for_bit(dep):
+    pr = sim.RestructureParams(amplitude=0.2, mc_sweeps=50)
+    a = sim.restructure(dep, pr, seed=123)
+    b = sim.restructure(dep, pr, seed=123)
+    c = sim.restructure(dep, pr, seed=124)
+    assert a.equals(b)
+    assert not np.array_equal(a.points, c.points)
+
+
+def test_cone_criterion_cycle(dep):
+    pr = sim.RestructureParams(stability="cone", mc_sweeps=50)
+    p = sim.restructure(dep, pr, seed=4)
+    assert sim.check_packing(p, criterion="cone").ok
+
+
+def test_params_roundtrip_and_validation():
+    pr = sim.RestructureParams(amplitude=0.15, horizontal_amplitude=0.05, stability="cone")
+    d = pr.to_dict()
+    assert sim.RestructureParams.from_dict(json.loads(json.dumps(d))) == pr
+    assert sim.RestructureParams.from_dict(pr.to_json()) == pr
+    assert sim.RestructureParams(amplitude=0.4).horizontal == pytest.approx(0.2)
+    for bad, match in [
+        (dict(amplitude=-0.1), "amplitude"),
+        (dict(mc_temperature=0.0), "mc_temperature"),
+        (dict(mc_sweeps=1.5), "mc_sweeps"),
+        (dict(stability="x"), "stability"),
+        (dict(drop_order="x"), "drop_order"),
+        (dict(drop_step=2.0), "drop_step"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            sim.RestructureParams(**bad)
+    with pytest.raises(ValueError, match="unknown"):
+        sim.RestructureParams.from_dict({"amplitud": 0.3})
