@@ -46,6 +46,9 @@ def seconds_per_cycle(n: int, amplitude: float, cycles: int, seed: int = 1) -> d
     for k in range(1, cycles + 1):
         p = sim.restructure(p, params, seed=cycle_seed(seed, k))
     bare = (time.perf_counter() - t0) / cycles
+    t0 = time.perf_counter()
+    sim.deposit(n, lx=lx, ly=ly, seed=deposit_seed(seed))
+    t_dep = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.h5"
         t0 = time.perf_counter()
@@ -59,7 +62,7 @@ def seconds_per_cycle(n: int, amplitude: float, cycles: int, seed: int = 1) -> d
             warmup=0,
             progress=False,
         )
-        chained = (time.perf_counter() - t0) / cycles  # includes the deposit (small)
+        chained = (time.perf_counter() - t0 - t_dep) / cycles  # the deposit taken out
         run = sim.load_run(out)
         same = run[-1].equals(p)
     return {

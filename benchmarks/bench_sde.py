@@ -92,8 +92,10 @@ def main() -> None:
     reps = 2 if opts.quick else 3
     steps = int(round(S[-1] / DT))
     work = n * steps
-    print(f"problem: s in [0, 20], dt = {DT}, {steps} steps, {n} paths, float64, "
-          f"b = {PARAMS.b}; best of {reps}; cpus = {os.cpu_count()}")
+    print(
+        f"problem: s in [0, 20], dt = {DT}, {steps} steps, {n} paths, float64, "
+        f"b = {PARAMS.b}; best of {reps}; cpus = {os.cpu_count()}"
+    )
 
     rows = []
     numpy_euler(PARAMS, S, 1000, DT, 0)
@@ -101,12 +103,19 @@ def main() -> None:
     rows.append(("numpy-EM (baseline, 1 thread)", t_np))
     for w in (2, 1):
         simulate_paths(PARAMS, S, 2000, seed=0, dt=DT, workers=w)  # compile / load cache
-        t = best_of(lambda w=w: simulate_paths(PARAMS, S, n, seed=1, dt=DT, workers=w,
-                                               progress=False), reps)
+        t = best_of(
+            lambda w=w: simulate_paths(PARAMS, S, n, seed=1, dt=DT, workers=w, progress=False), reps
+        )
         rows.append((f"fast (numba, {w} thread{'s' if w > 1 else ''})", t))
     for batch in ("batched", "vmap"):
-        kw = dict(seed=1, dt=DT, method="diffrax", diffrax_batch=batch, progress=False,
-                  chunk_size=n if batch == "batched" else min(n, 20_000))
+        kw = dict(
+            seed=1,
+            dt=DT,
+            method="diffrax",
+            diffrax_batch=batch,
+            progress=False,
+            chunk_size=n if batch == "batched" else min(n, 20_000),
+        )
         nn = n if batch == "batched" else min(n, 20_000)
         t_c = time.perf_counter()
         simulate_paths(PARAMS, S, nn, **kw)
@@ -137,20 +146,31 @@ def main() -> None:
                 first_ok[key] = dt
     first_ok["fast"] = s_end  # exact Gaussian transition: one step to s = 20
 
-    print("\ntime to a relative bias < 1e-3 in <Theta^2>(20), b = 0, 10^5 paths "
-          f"(best of {reps}):")
+    print(f"\ntime to a relative bias < 1e-3 in <Theta^2>(20), b = 0, {n} paths (best of {reps}):")
     print("| engine | largest dt with |bias| < 1e-3 | steps | wall (s) | ratio to numpy |")
     print("|---|---|---|---|---|")
     s20 = np.array([s_end])
     t_eu = best_of(lambda: numpy_euler(LINEAR, s20, n, first_ok["numpy-EM"], 2), reps)
-    simulate_paths(LINEAR, s20, n, seed=2, method="diffrax", dt=first_ok["diffrax"],
-                   chunk_size=n)
-    t_dx = best_of(lambda: simulate_paths(LINEAR, s20, n, seed=2, method="diffrax",
-                                          dt=first_ok["diffrax"], chunk_size=n,
-                                          progress=False), reps)
+    simulate_paths(LINEAR, s20, n, seed=2, method="diffrax", dt=first_ok["diffrax"], chunk_size=n)
+    t_dx = best_of(
+        lambda: simulate_paths(
+            LINEAR,
+            s20,
+            n,
+            seed=2,
+            method="diffrax",
+            dt=first_ok["diffrax"],
+            chunk_size=n,
+            progress=False,
+        ),
+        reps,
+    )
     t_fa = best_of(lambda: simulate_paths(LINEAR, s20, n, seed=2, progress=False), reps)
-    for name, key, t in (("numpy-EM", "numpy-EM", t_eu), ("diffrax ShARK", "diffrax", t_dx),
-                         ("fast (exact for b = 0)", "fast", t_fa)):
+    for name, key, t in (
+        ("numpy-EM", "numpy-EM", t_eu),
+        ("diffrax ShARK", "diffrax", t_dx),
+        ("fast (exact for b = 0)", "fast", t_fa),
+    ):
         dt = first_ok[key]
         print(f"| {name} | {dt:g} | {int(round(s_end / dt))} | {t:.3g} | {t_eu / t:.3g} |")
 
@@ -158,8 +178,10 @@ def main() -> None:
     n_pl = 50_000 if opts.quick else 200_000
     dts, X = _fast_paired_levels(PARAMS, s_end, n_pl, 1.0, 6, seed=5)
     Y = X**2
-    print(f"\nfast engine, b = {PARAMS.b}: <Theta^2>(20) at dt relative to dt = {dts[-1]:g} "
-          f"(paired noise, {n_pl} paths):")
+    print(
+        f"\nfast engine, b = {PARAMS.b}: <Theta^2>(20) at dt relative to dt = {dts[-1]:g} "
+        f"(paired noise, {n_pl} paths):"
+    )
     print("| dt | relative difference | MC SE |")
     print("|---|---|---|")
     ref = Y[:, -1].mean()

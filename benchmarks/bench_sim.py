@@ -26,15 +26,18 @@ def baseline(n: int = 2200, repeats: int = 5) -> float:
     lx = 10.0
     pts = rng.uniform(0, 1, size=(n, 3)) * [lx, lx, 20.0]
     best = math.inf
+    best_cpu = math.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
+        c0 = time.process_time()
         d = pts[:, None, :] - pts[None, :, :]
         d[..., :2] -= lx * np.round(d[..., :2] / lx)
         r2 = np.einsum("ijk,ijk->ij", d, d)
         count = int(np.count_nonzero(r2 < 1.0))
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
     assert count >= n
-    return best
+    return best, best_cpu
 
 
 def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> dict:
@@ -43,13 +46,15 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
     p = sim.deposit(n, lx=side, ly=side, seed=seed)
     t_dep = time.perf_counter() - t0
     p = sim.restructure(p, params, seed=[seed, 0])  # warm-up (and numba compile)
-    tot = dil = mc = drop = 0.0
+    tot = cpu = dil = mc = drop = 0.0
     unstable = []
     rounds = []
     for c in range(cycles):
         t0 = time.perf_counter()
+        c0 = time.process_time()
         p, info = sim.restructure(p, params, seed=[seed, c + 1], return_info=True)
         tot += time.perf_counter() - t0
+        cpu += time.process_time() - c0
         dil += info.t_dilation
         mc += info.t_compression
         drop += info.t_drop
@@ -57,8 +62,16 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
         rounds.append(info.rounds)
     k = float(cycles)
     return dict(
-        n=n, side=side, t_deposit=t_dep, t_cycle=tot / k, t_dil=dil / k, t_mc=mc / k,
-        t_drop=drop / k, unstable=unstable, rounds=rounds,
+        n=n,
+        side=side,
+        t_deposit=t_dep,
+        t_cycle=tot / k,
+        cpu_cycle=cpu / k,
+        t_dil=dil / k,
+        t_mc=mc / k,
+        t_drop=drop / k,
+        unstable=unstable,
+        rounds=rounds,
     )
 
 
@@ -70,8 +83,11 @@ def main() -> None:
     sizes = [500, 2200] if args.quick else [500, 2200, 10000]
     cycles = 2 if args.quick else args.cycles
     params = sim.RestructureParams()
-    tb = baseline()
-    print(f"baseline (numpy brute-force pair distances, N = 2200): {tb * 1e3:.1f} ms")
+    tb, tb_cpu = baseline()
+    print(
+        f"baseline (numpy brute-force pair distances, N = 2200): {tb * 1e3:.1f} ms wall, "
+        f"{tb_cpu * 1e3:.1f} ms CPU"
+    )
     print(f"params: {params.to_json()}")
     rows = []
     for n in sizes:
@@ -79,14 +95,16 @@ def main() -> None:
         rows.append(r)
         print(
             f"N = {n:6d} (cell {r['side']:.1f}^2): {r['t_cycle']:.3f} s/cycle "
-            f"= {r['t_cycle'] / tb:.2f} x baseline; dilation {r['t_dil']:.3f} s, "
+            f"= {r['t_cycle'] / tb:.2f} x baseline (CPU {r['cpu_cycle']:.3f} s = "
+            f"{r['cpu_cycle'] / tb_cpu:.2f} x baseline CPU); dilation {r['t_dil']:.3f} s, "
             f"MC {r['t_mc']:.3f} s, drop and roll {r['t_drop']:.3f} s; "
             f"deposit {r['t_deposit']:.3f} s; rounds {r['rounds']}; unstable {r['unstable']}"
         )
     ns = np.array([r["n"] for r in rows], dtype=float)
-    ts = np.array([r["t_cycle"] for r in rows])
-    slope = np.polyfit(np.log(ns), np.log(ts), 1)[0]
-    print(f"fitted exponent of cost vs N: {slope:.2f} (target 1)")
+    for key, name in (("t_cycle", "wall"), ("cpu_cycle", "CPU")):
+        ts = np.array([r[key] for r in rows])
+        slope = np.polyfit(np.log(ns), np.log(ts), 1)[0]
+        print(f"fitted exponent of cost vs N ({name} time): {slope:.2f} (target 1)")
 
 
 if __name__ == "__main__":

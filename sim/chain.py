@@ -334,6 +334,10 @@ def _default_contact_tol(params: Any) -> float:
 
 
 # ---------------------------------------------------------------------------- the chain
+def _or(value: Any, default: Any) -> Any:
+    return default if value is None else value
+
+
 def _move_aside(path: Path) -> Path:
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S")
     for k in range(1000):
@@ -368,13 +372,17 @@ def _decide(
             sub = {k: series[k][: c + 1] for k in ("phi", "Z")}
             steady = detect_steady_state(sub, window=s["window"], z=s["z"], start=c + 1) == c + 1
         if steady:
-            d["warmup_cycles"] = c
+            w = c if s["warmup"] is None else s["warmup"]  # a fixed warm-up may be 0
+            d["warmup_cycles"] = w
             if s["every"] is not None:
-                d.update(phase="sampling", spacing=s["every"], next_sample=c + s["every"])
+                d.update(phase="sampling", spacing=s["every"], next_sample=w + s["every"])
+                if c == d["next_sample"]:  # warmup = 0: the first cycle is sampled
+                    d["next_sample"] = c + d["spacing"]
+                    return True, d
             else:
                 d.update(phase="tau", tau_start=c)
         elif c >= s["max_warmup"]:
-            d["phase"] = "failed"
+            d["phase"], d["failed_phase"] = "failed", "warmup"
             d["failure"] = (
                 f"no steady state detected within max_warmup = {s['max_warmup']} cycles "
                 f"(window {s['window']}, z {s['z']})"
@@ -388,7 +396,7 @@ def _decide(
                 spacing = max(1, math.ceil(s["spacing_factor"] * tau))
                 d.update(phase="sampling", tau_phi=tau, spacing=spacing, next_sample=c + spacing)
             elif x.size >= s["max_warmup"]:
-                d["phase"] = "failed"
+                d["phase"], d["failed_phase"] = "failed", "tau"
                 d["failure"] = (
                     f"autocorrelation time of Phi not resolved: tau = {tau:.1f} cycles from "
                     f"{x.size} cycles (need {s['tau_factor']} x tau; max_warmup = "
@@ -417,12 +425,12 @@ def run_chain(
     params: Any = None,
     every: int | None = None,
     warmup: int | None = None,
-    max_warmup: int = 2000,
-    window: int = 20,
-    z: float = 2.0,
-    spacing_factor: float = 2.0,
-    min_tau_cycles: int = 100,
-    tau_factor: float = 50.0,
+    max_warmup: int | None = None,
+    window: int | None = None,
+    z: float | None = None,
+    spacing_factor: float | None = None,
+    min_tau_cycles: int | None = None,
+    tau_factor: float | None = None,
     margin_bottom: float | None = None,
     margin_top: float | None = None,
     contact_tol: float | None = None,
@@ -448,12 +456,17 @@ def run_chain(
     - `every`: store every `every` cycles instead of ``ceil(spacing_factor * tau)``.
     - `warmup`: a fixed warm-up length in cycles instead of detecting the steady state
       (for tests and for repeating a known protocol).
-    - `max_warmup`: cycles allowed for the warm-up, and for the tau measurement; past
-      them the chain stops with `SteadyStateError` (its file keeps everything).
-    - `window`, `z`: steady-state test (`detect_steady_state`).
-    - `spacing_factor`, `min_tau_cycles`, `tau_factor`: tau is measured on at least
-      ``max(min_tau_cycles, tau_factor * tau)`` steady cycles; spacing =
-      ``ceil(spacing_factor * tau)``.
+    - `max_warmup` (default 2000): cycles allowed for the warm-up, and for the tau
+      measurement; past them the chain stops with `SteadyStateError` (its file keeps
+      everything, and ``resume`` with a larger `max_warmup` continues it).
+    - `window`, `z` (defaults 20, 2.0): steady-state test (`detect_steady_state`).
+    - `spacing_factor`, `min_tau_cycles`, `tau_factor` (defaults 2.0, 100, 50.0): tau is
+      measured on at least ``max(min_tau_cycles, tau_factor * tau)`` steady cycles;
+      spacing = ``ceil(spacing_factor * tau)``.
+
+    On resume, every setting left ``None`` is taken from the file; one given must equal
+    the stored value (`ValueError` naming it), except `configs` and `max_warmup`, which
+    may be raised.
     - `margin_bottom`, `margin_top`, `contact_tol`: bulk slab and contact tolerance of
       the per-cycle Phi and Z (defaults of `sim.observables`; contact tolerance of the
       params when they have one).
@@ -495,13 +508,34 @@ def run_chain(
         "every": every,
         "warmup": warmup,
         "target_phi": phi,
+        "window": window,
+        "z": z,
+        "spacing_factor": spacing_factor,
+        "min_tau_cycles": min_tau_cycles,
+        "tau_factor": tau_factor,
+        "margin_bottom": margin_bottom,
+        "margin_top": margin_top,
+        "contact_tol": contact_tol,
     }
     if out.exists() and resume:
         writer = RunWriter.open(out)
         try:
             _check_resume(writer, given, params, amplitude, configs)
             if configs is not None and configs != writer.settings["configs"]:
-                writer.update_settings(configs=_check_int("configs", configs, 1, MAX_CONFIGS))
+                writer.update_settings(configs=configs)
+            if max_warmup is not None and max_warmup != writer.settings["max_warmup"]:
+                mw = _check_int("max_warmup (cycles)", max_warmup, 1, 10**8)
+                if mw < writer.settings["max_warmup"]:
+                    raise ValueError(
+                        f"{out}: max_warmup may only be raised on resume (stored "
+                        f"{writer.settings['max_warmup']}, given {mw})"
+                    )
+                writer.update_settings(max_warmup=mw)
+                if writer.commit.get("phase") == "failed":
+                    c = dict(writer.commit)
+                    c["phase"] = c.pop("failed_phase")
+                    c.pop("failure", None)
+                    writer.set_commit(c)
             return _drive(writer, progress=progress, tqdm=tqdm)
         finally:
             writer.close()
@@ -525,12 +559,14 @@ def run_chain(
         lx, ly = default_cell(n)
     lx = _check_float("lx (cell width)", lx, 2.0, 1e4)
     ly = _check_float("ly (cell depth)", ly, 2.0, 1e4)
-    window = _check_int("window (steady-state window, cycles)", window, 3, 10**6)
-    max_warmup = _check_int("max_warmup (cycles)", max_warmup, 2 * window, 10**8)
-    z = _check_float("z (steady-state test)", z, 0.0, 100.0, open_lo=True)
-    spacing_factor = _check_float("spacing_factor", spacing_factor, 0.0, 1e3, open_lo=True)
-    min_tau_cycles = _check_int("min_tau_cycles", min_tau_cycles, 4, 10**8)
-    tau_factor = _check_float("tau_factor", tau_factor, 0.0, 1e4)
+    window = _check_int("window (steady-state window, cycles)", _or(window, 20), 3, 10**6)
+    max_warmup = _check_int("max_warmup (cycles)", _or(max_warmup, 2000), 2 * window, 10**8)
+    z = _check_float("z (steady-state test)", _or(z, 2.0), 0.0, 100.0, open_lo=True)
+    spacing_factor = _check_float(
+        "spacing_factor", _or(spacing_factor, 2.0), 0.0, 1e3, open_lo=True
+    )
+    min_tau_cycles = _check_int("min_tau_cycles", _or(min_tau_cycles, 100), 4, 10**8)
+    tau_factor = _check_float("tau_factor", _or(tau_factor, 50.0), 0.0, 1e4)
 
     calib_dict = None
     if phi is not None:

@@ -33,7 +33,7 @@ from . import drop_and_roll as dr
 from .cells import build_cells, make_grid
 from .invariants import check_packing
 from .packing import NO_SUPPORT, Packing
-from .restructure import _STABILITY, _seeds
+from .restructure import _STABILITY, _fit_step, _seeds
 
 __all__ = ["deposit", "random_base"]
 
@@ -97,7 +97,8 @@ def deposit(
     **Arguments:**
 
     - `n`: number of mobile spheres (>= 0).
-    - `lx`, `ly`: periodic cell (at least 3 (1 + step) each, for the cell lists).
+    - `lx`, `ly`: periodic cell (each >= 3.15 d; `step` is capped at
+      ``min(lx, ly) / 3 - 1 - contact_tol`` for the cell lists).
     - `seed`: anything `numpy.random.SeedSequence` accepts.
     - `base`: ``"random"`` (RSA at `base_coverage`), ``"none"``, or an array of centres.
     - `stability`: ``"triangle"`` (the paper) or ``"cone"`` (force balance).
@@ -155,6 +156,7 @@ def deposit(
     sup = np.full((ntot, 3), NO_SUPPORT, dtype=np.int64)
     present = np.array(is_base)
     height = 0.5 + n / (lx * ly * 0.5 / (math.pi / 6.0))
+    step = _fit_step(step, lx, ly, contact_tol, "deposit")
     gi, gf = make_grid(lx, ly, 0.0, 1.3 * height + 3.0, 1.0 + step + contact_tol + 1e-9)
     head, nxt, prv, cell = build_cells(pos, present, gi, gf)
     rng = np.random.default_rng(s_xy)

@@ -12,12 +12,13 @@ distances to the supports are those at the start of the turn (``>= 1``, never sn
 
 Degeneracies (a sphere exactly on top of another, a two-sphere circle with horizontal
 tangent, a two-contact equilibrium) are resolved by a horizontal nudge of ``1e-7`` in a
-random direction (counted). A guard checks every move for new overlaps beyond
+random direction (counted). A roll on two whose contact force is already zero at the
+start (round-off left it just above the threshold) becomes a roll on the other support. A guard checks every move for new overlaps beyond
 ``1e-10`` and, if one occurs (round-off near tangencies), bisects the move back to the
 last overlap-free point (counted).
 
 Counters (``counters`` array): 0 guard bisections, 1 nudges, 2 stalled turns (zero-length
-moves), 3 spheres stabilised by the triangle rule but not by force balance, 4 stable
+moves, each followed by a nudge), 3 spheres stabilised by the triangle rule but not by force balance, 4 stable
 spheres whose recorded triplet failed the final check (made unstable), 5 neighbour
 buffer overflows, 6 turns taken.
 """
@@ -248,41 +249,15 @@ def sphere_turn(
             hit_a = -1
         if t_end < 1e-14:
             counters[2] += 1
+            _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
             return ST_STALLED
         pos[i, 2] = x2 - t_end
         cell_update(i, pos, gi, gf, head, nxt, prv, cell)
         return ST_MOVED
 
-    if size == 1:
-        s0 = cidx[sidx[0]]
-        djx = dvec[s0, 0]
-        djy = dvec[s0, 1]
-        djz = dvec[s0, 2]
-        rr = math.sqrt(djx * djx + djy * djy + djz * djz)
-        n0x = djx / rr
-        n0y = djy / rr
-        n0z = djz / rr
-        cl2 = 1.0 - n0z * n0z
-        if cl2 < 1e-24:
-            counters[1] += 1
-            _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
-            return ST_NUDGED
-        cl = math.sqrt(cl2)
-        c_x = -djx
-        c_y = -djy
-        c_z = -djz
-        p_x = djx
-        p_y = djy
-        p_z = djz
-        q_x = rr * n0z * n0x / cl
-        q_y = rr * n0z * n0y / cl
-        q_z = -rr * cl
-        radius = rr
-        th_max = step / rr
-        th_leave = math.asin(min(1.0, n0z))
-        if th_leave < th_max:
-            th_max = th_leave
-    else:
+    radius = 1.0
+    th_max = 0.0
+    if size == 2:
         s0 = cidx[sidx[0]]
         s1 = cidx[sidx[1]]
         ddx = dvec[s0, 0] - dvec[s1, 0]
@@ -338,8 +313,45 @@ def sphere_turn(
             tau = rho * uz / den
             if tau < phz and tau > -amp:
                 tt = alpha + math.acos(max(-1.0, min(1.0, tau / amp)))
+                if tt * rho < 1e-12:
+                    # that contact force is already zero (round-off kept it just above
+                    # the threshold): roll on the other support instead
+                    keep = 1 if w == 0 else 0
+                    sidx[0] = sidx[keep]
+                    size = 1
+                    break
                 if tt > 0.0 and tt < th_max:
                     th_max = tt
+    if size == 1:
+        s0 = cidx[sidx[0]]
+        s1 = -1
+        djx = dvec[s0, 0]
+        djy = dvec[s0, 1]
+        djz = dvec[s0, 2]
+        rr = math.sqrt(djx * djx + djy * djy + djz * djz)
+        n0x = djx / rr
+        n0y = djy / rr
+        n0z = djz / rr
+        cl2 = 1.0 - n0z * n0z
+        if cl2 < 1e-24:
+            counters[1] += 1
+            _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+            return ST_NUDGED
+        cl = math.sqrt(cl2)
+        c_x = -djx
+        c_y = -djy
+        c_z = -djz
+        p_x = djx
+        p_y = djy
+        p_z = djz
+        q_x = rr * n0z * n0x / cl
+        q_y = rr * n0z * n0y / cl
+        q_z = -rr * cl
+        radius = rr
+        th_max = step / rr
+        th_leave = math.asin(min(1.0, n0z))
+        if th_leave < th_max:
+            th_max = th_leave
     th_eps = 1e-10 / radius
     th_end = th_max
     hit_a = -1
@@ -396,6 +408,7 @@ def sphere_turn(
         mz = c_z + p_z * ct + q_z * st
     if th_end * radius < 1e-14:
         counters[2] += 1
+        _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
         return ST_STALLED
     if hit_a >= 0 and size == 2:
         last_hit[i] = ids[hit_a]

@@ -140,13 +140,13 @@ def chain_filename(spec: Mapping[str, Any]) -> str:
     return f"n{spec['n']}_{ctrl}_seed{spec['seed']}.h5"
 
 
-def _run_one(spec: Mapping[str, Any]) -> dict[str, Any]:
+def _run_one(spec: Mapping[str, Any], progress: bool = False) -> dict[str, Any]:
     """Run one chain; never raises (the error goes into the summary)."""
     spec = dict(spec)
     t0 = time.perf_counter()
     out = spec["out"]
     try:
-        path = run_chain(progress=False, **spec)
+        path = run_chain(progress=progress, **spec)
         res = summarize_run(path)
         res["ok"] = True
         res["error"] = None
@@ -177,6 +177,9 @@ def run_ensemble(
     - `scheduler`: a Dask scheduler address; if given, chains run on that cluster
       (``dask.distributed.Client(scheduler)``) instead of local processes.
     - `resume`, `force`: as for `run_chain`, applied to every chain.
+
+    Progress: with one local worker each chain shows its bar over cycles; in parallel
+    (processes or Dask) a bar over finished chains.
 
     Returns one summary per chain (`sim.chain.summarize_run` plus ``ok``, ``error``,
     ``wall_s``) and writes them to ``out_dir/ensemble_summary.json`` (an older summary
@@ -227,8 +230,8 @@ def run_ensemble(
             workers = min(len(jobs), os.cpu_count() or 1)
         workers = _check_int("workers", workers, 1, 4096)
         if workers == 1:
-            for job in tqdm(jobs, disable=not progress, desc="chains"):
-                results.append(_run_one(job))
+            for job in jobs:  # one chain at a time: its own progress bar over cycles
+                results.append(_run_one(job, progress))
         else:
             from concurrent.futures import ProcessPoolExecutor, as_completed
 

@@ -21,12 +21,14 @@ two, 3 (``v = 0``) = stable under force balance.
 
 **Stability criteria.** ``"cone"``: the weight is held by non-negative normal forces of
 three contacts (or the floor alone). ``"triangle"`` (the paper's rule): in addition, a
-sphere with three contacts whose centres' vertical projections form a triangle
-containing the sphere's centre projection is stable, even when one of them is above the
-centre (a sphere stopped mid-roll). The two agree whenever all three contacts lie below
-the centre (force balance with positive vertical normal components is then equivalent
-to the centre's projection lying in the triangle of the contact points, which is the
-triangle of the support centres shrunk about the sphere's centre).
+sphere rolling on two spheres that makes a third contact stops when its centre's
+vertical projection lies inside the triangle of the three supports' centres (the same
+triangle as that of the contact points, shrunk about the centre), even when the new
+contact is above the centre (a sphere stopped mid-roll). The two agree whenever all
+three contacts lie below the centre: force balance with positive vertical normal
+components is then equivalent to the centre's projection lying in the triangle. Force
+balance implies the triangle condition in every case (the centre's projection is the
+force-weighted mean of the contact points).
 """
 
 from __future__ import annotations

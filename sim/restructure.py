@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 
 from . import drop_and_roll as dr
-from .cells import build_cells, cell_update, make_grid, overlaps_any
+from .cells import build_cells, cell_update, gather, make_grid, overlaps_any
 from .invariants import check_packing
 from .packing import NO_SUPPORT, Packing
 
@@ -68,13 +68,17 @@ class RestructureParams:
       falls by less than `mc_stop_tol` over `mc_stop_window` sweeps (0 disables).
     - `drop_step`: largest move of one sphere in one round of the drop and roll
       (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
-      barely depend on it (ALGORITHMS.md section 5).
+      barely depend on it (ALGORITHMS.md section 5). Capped at
+      ``min(Lx, Ly) / 3 - 1 - contact_tol`` (cell lists need three cells per side).
     - `contact_tol`: gap below which two spheres (or a sphere and the floor) are in
       contact during the drop and roll (>= 0).
     - `max_rounds`: step budget of the drop and roll; spheres still unstable after it
       are kept with ``stable = False`` and counted.
-    - `stability`: ``"triangle"`` (the paper: the centre projects inside the triangle
-      of the three supports) or ``"cone"`` (weight held by non-negative normal forces).
+    - `stability`: ``"triangle"`` (the paper: a sphere rolling on two that makes a
+      third contact stops when its centre projects inside the triangle of the three
+      supports; force-balanced spheres are stable too) or ``"cone"`` (stable only when
+      the weight is held by non-negative normal forces). In practice the two differ for
+      ~0.2 % of spheres (see `CycleInfo.n_triangle_only`).
     - `drop_order`: ``"collective"`` (one step per unstable sphere per round: moving
       spheres support each other, which makes bridges) or ``"one_at_a_time"`` (each
       unstable sphere, in height order, is run to rest before the next; a diagnostic
@@ -234,10 +238,50 @@ def _horizontal_moves(pos, order, gi, gf, head, nxt, prv, cell, h, shrinks, seed
     return acc
 
 
+MC_SKIN = 0.8  # Verlet skin of the MC neighbour lists (reduced in narrow boxes)
+MC_NB_CAP = 128
+
+
 @njit(cache=True)
-def _mc_compress(pos, mobile, gi, gf, head, nxt, prv, cell, delta, temp, sweeps, window, tol, seed):
+def _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, rlist):
+    n = pos.shape[0]
+    present = np.ones(n, dtype=np.bool_)
+    head, nxt, _prv, _cell = build_cells(pos, present, gi, gf)
+    dvec = np.empty((MC_NB_CAP, 3))
+    for k in range(n):
+        ref[k, 0] = pos[k, 0]
+        ref[k, 1] = pos[k, 1]
+        ref[k, 2] = pos[k, 2]
+    for a in range(mobile.shape[0]):
+        i = mobile[a]
+        c = gather(i, pos[i, 0], pos[i, 1], pos[i, 2], pos, gi, gf, head, nxt, rlist, nbl[i], dvec)
+        if c < 0:
+            return False
+        nbc[i] = c
+    return True
+
+
+@njit(cache=True)
+def _mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin):
+    """Metropolis compression with Verlet lists of radius ``1 + skin`` (grid cells
+    ``gi, gf`` of side ``>= 1 + skin``), rebuilt whenever a trial position is more than
+    ``skin / 2`` from its sphere's position at the last build; every sphere within 1
+    of a trial position is then in the list, so the overlap test is exact (and the result
+    identical to a cell-list test)."""
     np.random.seed(seed)
+    n = pos.shape[0]
     nm = mobile.shape[0]
+    lx = gf[0]
+    ly = gf[1]
+    hx = 0.5 * lx
+    hy = 0.5 * ly
+    ref = np.empty((n, 3))
+    nbl = np.empty((n, MC_NB_CAP), dtype=np.int64)
+    nbc = np.zeros(n, dtype=np.int64)
+    half2 = (0.5 * skin) ** 2
+    if not _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, 1.0 + skin):
+        return -1, 0, 0, 0
+    builds = 1
     acc = 0
     tried = 0
     done = 0
@@ -260,18 +304,49 @@ def _mc_compress(pos, mobile, gi, gf, head, nxt, prv, cell, delta, temp, sweeps,
                 continue
             x = pos[i, 0] + dx
             y = pos[i, 1] + dy
-            x -= gf[0] * math.floor(x / gf[0])
-            y -= gf[1] * math.floor(y / gf[1])
-            if x >= gf[0]:
+            x -= lx * math.floor(x / lx)
+            y -= ly * math.floor(y / ly)
+            if x >= lx:
                 x = 0.0
-            if y >= gf[1]:
+            if y >= ly:
                 y = 0.0
-            if overlaps_any(i, x, y, z, pos, gi, gf, head, nxt, 1.0):
+            ex = x - ref[i, 0]
+            ey = y - ref[i, 1]
+            if ex > hx:
+                ex -= lx
+            elif ex < -hx:
+                ex += lx
+            if ey > hy:
+                ey -= ly
+            elif ey < -hy:
+                ey += ly
+            ez = z - ref[i, 2]
+            if ex * ex + ey * ey + ez * ez > half2:
+                if not _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, 1.0 + skin):
+                    return -1, 0, 0, 0
+                builds += 1
+            hit = False
+            for b in range(nbc[i]):
+                j = nbl[i, b]
+                qx = x - pos[j, 0]
+                if qx > hx:
+                    qx -= lx
+                elif qx < -hx:
+                    qx += lx
+                qy = y - pos[j, 1]
+                if qy > hy:
+                    qy -= ly
+                elif qy < -hy:
+                    qy += ly
+                qz = z - pos[j, 2]
+                if qx * qx + qy * qy + qz * qz < 1.0:
+                    hit = True
+                    break
+            if hit:
                 continue
             pos[i, 0] = x
             pos[i, 1] = y
             pos[i, 2] = z
-            cell_update(i, pos, gi, gf, head, nxt, prv, cell)
             acc += 1
         done = sw + 1
         if window > 0 and done % window == 0:
@@ -282,12 +357,32 @@ def _mc_compress(pos, mobile, gi, gf, head, nxt, prv, cell, delta, temp, sweeps,
             if z_ref - zm < tol:
                 break
             z_ref = zm
-    return acc, tried, done
+    return acc, tried, done, builds
 
 
 def _seeds(seed: Any, k: int) -> list[int]:
-    ss = np.random.SeedSequence(seed)
+    """``k`` independent 32-bit seeds from ``seed`` (an int, a sequence of ints, or a
+    `numpy.random.SeedSequence`, which is copied, not advanced)."""
+    if isinstance(seed, np.random.SeedSequence):
+        ss = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key)
+    elif seed is None or isinstance(seed, (np.random.Generator, float, bool)):
+        raise ValueError(f"seed must be an int, a sequence of ints or a SeedSequence, got {seed!r}")
+    else:
+        try:
+            ss = np.random.SeedSequence(seed)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"invalid seed {seed!r}: {exc}") from None
     return [int(c.generate_state(1, dtype=np.uint32)[0]) for c in ss.spawn(k)]
+
+
+def _fit_step(step: float, lx: float, ly: float, ctol: float, where: str) -> float:
+    """The drop-and-roll step, capped so that the cell lists keep three cells of side
+    ``1 + step + contact_tol`` across the narrower box side (a move must not reach past
+    the neighbouring cells). Raises `ValueError` for boxes narrower than ~3.3 d."""
+    cap = min(lx, ly) / 3.0 - 1.0 - ctol - 1e-6
+    if cap < 0.05:
+        raise ValueError(f"{where}: box {lx} x {ly} too small (each side must be >= 3.15 d)")
+    return min(float(step), cap)
 
 
 def _require_unit(packing: Packing, where: str) -> None:
@@ -333,8 +428,10 @@ def restructure(
     zmin = float(pos[:, 2].min()) - 0.5
     zmax = float(pos[:, 2].max()) + 1.0
     present = np.ones(packing.n, dtype=bool)
-    # each stage gets cells just wider than contact + its largest single move
-    gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + h * math.sqrt(2.0) + 1e-9)
+    # overlap tests of trial positions are point queries of radius 1: cells of side 1
+    # suffice for the dilation and the MC whatever the move length; the drop and roll
+    # needs 1 + drop_step (all spheres a move can reach)
+    gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + 1e-9)
     head, nxt, prv, cell = build_cells(pos, present, gi, gf)
     rng = np.random.default_rng(s_dil)
     order = rng.permutation(mobile).astype(np.int64)
@@ -347,31 +444,34 @@ def restructure(
 
     # ---- 2. Monte Carlo compression
     acc, tried, done = 0, 0, 0
-    gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + params.mc_delta * math.sqrt(3.0) / 2.0 + 1e-9)
-    head, nxt, prv, cell = build_cells(pos, present, gi, gf)
     if params.mc_sweeps > 0 and mobile.size:
-        acc, tried, done = _mc_compress(
+        zmc = float(pos[:, 2].max()) + 1.0
+        skin = min(MC_SKIN, min(lx, ly) / 3.0 - 1.0 - 1e-6)
+        if skin < 0.01:
+            raise ValueError(f"restructure: box {lx} x {ly} too small (sides must be >= 3.15 d)")
+        gi_mc, gf_mc = make_grid(lx, ly, zmin, zmc, 1.0 + skin + 1e-9)
+        acc, tried, done, _builds = _mc_compress(
             pos,
             mobile,
-            gi,
-            gf,
-            head,
-            nxt,
-            prv,
-            cell,
+            gi_mc,
+            gf_mc,
             params.mc_delta,
             params.mc_temperature,
             params.mc_sweeps,
             params.mc_stop_window,
             params.mc_stop_tol,
             s_mc,
+            skin,
         )
+        if acc < 0:
+            raise RuntimeError("restructure: MC neighbour-list overflow")
     t2 = time.perf_counter()
 
     # ---- 3. collective drop and roll
     zmin = float(pos[:, 2].min()) - 0.5
     zmax = float(pos[:, 2].max()) + 1.0
-    gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + params.drop_step + params.contact_tol + 1e-9)
+    step = _fit_step(params.drop_step, lx, ly, params.contact_tol, "restructure")
+    gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + step + params.contact_tol + 1e-9)
     head, nxt, prv, cell = build_cells(pos, present, gi, gf)
     stable = np.array(is_base)
     sup = np.full((packing.n, 3), NO_SUPPORT, dtype=np.int64)

@@ -4,6 +4,7 @@ configuration, resumable after a kill with nothing lost or duplicated.
 Layout of a run file (format ``bridgestat.run``, version 1)::
 
     /                      attrs: format, format_version, created, settings (JSON),
+                                  n, lx, ly, seed (plain copies of settings entries),
                                   params (JSON of RestructureParams.to_dict()),
                                   rng (JSON: the seeding scheme), commit (JSON)
     /configs/000000 ...    one group per stored configuration: the Packing arrays
@@ -216,6 +217,9 @@ class RunWriter:
             fh.attrs["settings"] = json.dumps(dict(settings), sort_keys=True)
             fh.attrs["params"] = json.dumps(dict(params), sort_keys=True)
             fh.attrs["rng"] = json.dumps(RNG_SCHEME, sort_keys=True)
+            for key in ("n", "lx", "ly", "seed"):  # plain copies for h5ls / h5dump readers
+                if key in settings:
+                    fh.attrs[key] = settings[key]
             fh.create_group("configs")
             ser = fh.create_group("series")
             for name, dt in _SERIES.items():
@@ -336,6 +340,10 @@ class RunWriter:
         new = dict(commit)
         new.update(n_cycles=cycle + 1, n_configs=n_cfg, state_slot=slot, state_cycle=cycle)
         self._commit(new)
+
+    def set_commit(self, commit: Mapping[str, Any]) -> None:
+        """Replace the commit record (counters included) and flush."""
+        self._commit(commit)
 
     def update_commit(self, **changes: Any) -> None:
         new = dict(self.commit)

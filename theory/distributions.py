@@ -65,9 +65,14 @@ def gaussian_theta_pdf(x: np.ndarray | float, s: float, *, params: ModelParams) 
     Raises ValueError if `params.b != 0` (the law is then not Gaussian).
     """
     if params.b != 0.0:
-        raise ValueError("gaussian_theta_pdf: params.b must be 0 (the law is Gaussian only for b=0)")
-    var = float(mean_angle_variance(float(s), a=params.a, sigma_eq2=params.sigma_eq2,
-                                    sigma0_2=params.sigma0_2))
+        raise ValueError(
+            "gaussian_theta_pdf: params.b must be 0 (the law is Gaussian only for b=0)"
+        )
+    var = float(
+        mean_angle_variance(
+            float(s), a=params.a, sigma_eq2=params.sigma_eq2, sigma0_2=params.sigma0_2
+        )
+    )
     x = np.asarray(x, dtype=np.float64)
     if var == 0.0:
         raise ValueError(f"gaussian_theta_pdf: <Theta^2>({s}) = 0, the law is a point mass")
@@ -99,7 +104,9 @@ class ThetaDistribution:
     def pdf(self, x: np.ndarray | float) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)
         if self.gaussian:
-            return np.exp(-0.5 * (x - self.mean) ** 2 / self.var) / math.sqrt(2 * math.pi * self.var)
+            return np.exp(-0.5 * (x - self.mean) ** 2 / self.var) / math.sqrt(
+                2 * math.pi * self.var
+            )
         if self.samples is None:
             raise ValueError("ThetaDistribution.pdf: no ensemble samples for b != 0")
         return _kde(self.samples, self.bw_method)(x.ravel()).reshape(x.shape)
@@ -146,16 +153,23 @@ def predicted_theta_distributions(
     """
     s_arr = np.atleast_1d(np.asarray(s, dtype=np.float64))
     if params.b == 0.0:
-        var = np.asarray(mean_angle_variance(s_arr, a=params.a, sigma_eq2=params.sigma_eq2,
-                                             sigma0_2=params.sigma0_2), dtype=np.float64)
-        return [ThetaDistribution(float(sk), 0.0, float(v), 0.0, True) for sk, v in
-                zip(s_arr, var, strict=True)]
+        var = np.asarray(
+            mean_angle_variance(
+                s_arr, a=params.a, sigma_eq2=params.sigma_eq2, sigma0_2=params.sigma0_2
+            ),
+            dtype=np.float64,
+        )
+        return [
+            ThetaDistribution(float(sk), 0.0, float(v), 0.0, True)
+            for sk, v in zip(s_arr, var, strict=True)
+        ]
     mom = nonlinear_moments(s_arr, **params.moment_kwargs())
     if samples is None:
         from .sde import simulate_paths
 
-        samples = simulate_paths(params, s_arr, n_paths, seed=seed, method=method, dt=dt,
-                                 progress=False).Theta
+        samples = simulate_paths(
+            params, s_arr, n_paths, seed=seed, method=method, dt=dt, progress=False
+        ).Theta
     samples = np.asarray(samples, dtype=np.float64)
     if samples.ndim != 2 or samples.shape[1] != s_arr.size:
         raise ValueError(
@@ -165,8 +179,17 @@ def predicted_theta_distributions(
     out = []
     for k, sk in enumerate(s_arr):
         col = np.ascontiguousarray(samples[:max_kde_samples, k])
-        out.append(ThetaDistribution(float(sk), float(mom.Theta_mean[k]), float(mom.Theta_var[k]),
-                                     float(mom.Theta_m3[k]), False, col, bw_method))
+        out.append(
+            ThetaDistribution(
+                float(sk),
+                float(mom.Theta_mean[k]),
+                float(mom.Theta_var[k]),
+                float(mom.Theta_m3[k]),
+                False,
+                col,
+                bw_method,
+            )
+        )
     return out
 
 
@@ -193,13 +216,20 @@ def sin_half_gaussian_norm(sigma: float, *, upper: float = HALF_PI) -> float:
     """Z(sigma) = int_0^upper sin(t) exp(-t^2 / (2 sigma^2)) dt (`figgauss`), by quad."""
     sigma = _check_sigma(sigma)
     upper = _check_upper(upper)
-    val, _ = integrate.quad(lambda t: math.sin(t) * math.exp(-0.5 * t * t / sigma**2), 0.0, upper,
-                            epsabs=0.0, epsrel=1e-12, limit=200)
+    val, _ = integrate.quad(
+        lambda t: math.sin(t) * math.exp(-0.5 * t * t / sigma**2),
+        0.0,
+        upper,
+        epsabs=0.0,
+        epsrel=1e-12,
+        limit=200,
+    )
     return val
 
 
-def sin_half_gaussian_pdf(theta: np.ndarray | float, sigma: float, *,
-                          upper: float = HALF_PI) -> np.ndarray:
+def sin_half_gaussian_pdf(
+    theta: np.ndarray | float, sigma: float, *, upper: float = HALF_PI
+) -> np.ndarray:
     """Normalised pdf sin(Theta) exp(-Theta^2/(2 sigma^2)) / Z(sigma) on (0, upper] (`figgauss`).
 
     Zero outside the support.  See the module docstring for the choice of `upper`.
@@ -210,18 +240,23 @@ def sin_half_gaussian_pdf(theta: np.ndarray | float, sigma: float, *,
     return np.where(inside, np.sin(t) * np.exp(-0.5 * t * t / sigma**2) / z, 0.0)
 
 
-def sin_half_gaussian_cdf(theta: np.ndarray | float, sigma: float, *,
-                          upper: float = HALF_PI) -> np.ndarray:
+def sin_half_gaussian_cdf(
+    theta: np.ndarray | float, sigma: float, *, upper: float = HALF_PI
+) -> np.ndarray:
     """CDF of `sin_half_gaussian_pdf` (quad per point; for tests and KS statistics)."""
     z = sin_half_gaussian_norm(sigma, upper=upper)
     t = np.clip(np.asarray(theta, dtype=np.float64), 0.0, upper)
-    f = np.vectorize(lambda x: integrate.quad(
-        lambda u: math.sin(u) * math.exp(-0.5 * u * u / sigma**2), 0.0, x, epsrel=1e-12)[0])
+    f = np.vectorize(
+        lambda x: integrate.quad(
+            lambda u: math.sin(u) * math.exp(-0.5 * u * u / sigma**2), 0.0, x, epsrel=1e-12
+        )[0]
+    )
     return f(t) / z
 
 
-def sample_sin_half_gaussian(n: int, sigma: float, *, seed: int,
-                             upper: float = HALF_PI) -> np.ndarray:
+def sample_sin_half_gaussian(
+    n: int, sigma: float, *, seed: int, upper: float = HALF_PI
+) -> np.ndarray:
     """Exact samples of `sin_half_gaussian_pdf` by rejection.
 
     Proposal: the Rayleigh law t exp(-t^2/(2 sigma^2)) truncated to (0, upper] (sampled by
@@ -242,7 +277,7 @@ def sample_sin_half_gaussian(n: int, sigma: float, *, seed: int,
         t = t[t > 0]
         keep = t[rng.random(t.size) * t <= np.sin(t)]
         take = min(keep.size, int(n) - filled)
-        out[filled:filled + take] = keep[:take]
+        out[filled : filled + take] = keep[:take]
         filled += take
     return out
 
@@ -292,8 +327,9 @@ def fit_sin_half_gaussian_mle(theta: np.ndarray, *, upper: float = HALF_PI) -> S
         return sum_t2 / (2 * sig * sig) + n * math.log(sin_half_gaussian_norm(sig, upper=upper))
 
     rms = math.sqrt(sum_t2 / n)
-    res = optimize.minimize_scalar(nll, bounds=(0.05 * rms, 20 * rms + 1.0), method="bounded",
-                                   options={"xatol": 1e-10 * rms})
+    res = optimize.minimize_scalar(
+        nll, bounds=(0.05 * rms, 20 * rms + 1.0), method="bounded", options={"xatol": 1e-10 * rms}
+    )
     sig = float(res.x)
     h = 1e-4 * sig
     d2 = (nll(sig + h) - 2 * nll(sig) + nll(sig - h)) / (h * h)
@@ -301,8 +337,9 @@ def fit_sin_half_gaussian_mle(theta: np.ndarray, *, upper: float = HALF_PI) -> S
     return SinHalfGaussianFit(sig, se, "mle", n, upper)
 
 
-def fit_sin_half_gaussian_histogram(theta: np.ndarray, *, bins: int | np.ndarray = 18,
-                                    upper: float = HALF_PI) -> SinHalfGaussianFit:
+def fit_sin_half_gaussian_histogram(
+    theta: np.ndarray, *, bins: int | np.ndarray = 18, upper: float = HALF_PI
+) -> SinHalfGaussianFit:
     """The paper's procedure (`figgauss`): histogram / sin(Theta), least squares on the log.
 
     The normalised histogram h_j of the angles is divided by sin(t_j) at the bin centres;

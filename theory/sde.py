@@ -9,7 +9,7 @@ as theta_0 (the limit of I(s)/s).
 
 Two engines, same parameters, same output (`SDEPaths`):
 
-- `method="fast"` (default for large ensembles): a numba kernel that is *exact in
+- `method="fast"` (the default): a numba kernel that is *exact in
   distribution for b = 0 at any dt* and weak order 2 in dt for b != 0.  It uses
 
   * exact Ornstein-Uhlenbeck transitions for phi on a grid of step h <= dt;
@@ -23,8 +23,10 @@ Two engines, same parameters, same output (`SDEPaths`):
     points (the OU bridge: m(u)^2 + v(u)), with weights computed once per step size by
     32-point Gauss-Legendre quadrature.  Means are therefore exact for any dt; the only
     error is the neglected conditional fluctuation of int phi^2 within a step, which
-    lowers variances by O(h^2) (weak order 2; a tiny constant, of relative order
-    b^2 Delta_2^2 phi_eq^2 h^2 / Delta_1^2).
+    lowers variances by O(h^2) (weak order 2).  Measured (tests/theory/test_sde.py,
+    benchmarks/bench_sde.py): for a = 0.55, b = 1, c = 1, Delta_2 = 0.3 the relative
+    bias of <Theta^2>(20) is -1.2e-2 at dt = 1 and -1e-3 at dt = 0.25; for the strongly
+    coupled b = 2, c = 1.5, Delta_2 = 0.6 the fitted order on dt = 0.5..0.06 is ~1.8.
 
   One path is one serial loop of scalar arithmetic (one normal per step for phi).  Chunks
   of paths run in a `ThreadPoolExecutor` (the kernel releases the GIL), each with its own
@@ -313,6 +315,14 @@ def _get_kernels() -> dict[str, Any]:
     return _KERNELS
 
 
+def _available_cpus() -> int:
+    """CPUs this process may run on (affinity mask where available, else cpu_count)."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def _fast_chunk(args: tuple) -> None:
     (kern, seed_seq, n, p, s, co, out_Theta, out_theta, out_phi, keep_theta, keep_phi) = args
     gen = np.random.Generator(np.random.PCG64(seed_seq))
@@ -590,8 +600,15 @@ def _run_diffrax(
     return Theta, theta, phi, meta
 
 
-def _diffrax_paired_levels(p: ModelParams, s_end: float, n_paths: int, dts: Sequence[float], *,
-                           seed: int, solver: str = "shark") -> np.ndarray:
+def _diffrax_paired_levels(
+    p: ModelParams,
+    s_end: float,
+    n_paths: int,
+    dts: Sequence[float],
+    *,
+    seed: int,
+    solver: str = "shark",
+) -> np.ndarray:
     """Theta(s_end) from the diffrax engine at each dt in `dts` with paired noise.
 
     The same `VirtualBrownianTree` (same key, tolerance below the smallest dt) drives every
@@ -607,8 +624,9 @@ def _diffrax_paired_levels(p: ModelParams, s_end: float, n_paths: int, dts: Sequ
         grid = np.concatenate([[0.0], np.arange(1, n_steps[0] + 1) * h[0]])
         grid[-1] = s_end
         # the tree tolerance must not depend on dt: use the smallest grid of the family
-        fn = _diffrax_solver_fn(p, grid, s, n_paths, solver, "batched",
-                                brownian=f"vbt:{tol_grid_h / 4}")
+        fn = _diffrax_solver_fn(
+            p, grid, s, n_paths, solver, "batched", brownian=f"vbt:{tol_grid_h / 4}"
+        )
         Th, _, _ = fn(jr.PRNGKey(seed))
         out[:, j] = np.asarray(Th)[:, 0]
     return out
@@ -666,8 +684,9 @@ def _diffrax_linear_step_map(p: ModelParams, h: float, solver: str = "shark"):
     return y1[:, :3], y1[:, 3:]
 
 
-def _diffrax_scheme_theta2(p: ModelParams, s: Sequence[float] | np.ndarray, dt: float,
-                           solver: str = "shark") -> np.ndarray:
+def _diffrax_scheme_theta2(
+    p: ModelParams, s: Sequence[float] | np.ndarray, dt: float, solver: str = "shark"
+) -> np.ndarray:
     """Exact <Theta^2>(s) of the diffrax scheme (b = 0) on the grid `simulate_paths` uses.
 
     Covariance recursion Sigma <- M Sigma M^T + N diag(h, h, h/12, h/12) N^T from
@@ -756,7 +775,7 @@ def simulate_paths(
         )
     if method == "fast":
         cs = int(chunk_size or 2**16)
-        w = int(workers or os.cpu_count() or 1)
+        w = int(workers or _available_cpus())
         if w < 1:
             raise ValueError(f"simulate_paths: workers must be >= 1, got {workers!r}")
         Th, th, ph, meta = _run_fast(

@@ -508,12 +508,13 @@ def make_figures(
     formats: tuple[str, ...] = FORMATS,
     overwrite: bool = False,
     banner: str | None = None,
+    dpi: int = 120,
 ) -> dict[str, list[Path]]:
     """Write every figure of `FIGURES` into ``out_dir`` as ``<label>.<fmt>``.
 
     ``banner``: a line printed on top of every figure (e.g. "reduced statistics:
     quick preset"). Existing files are refused (FileExistsError) unless
-    ``overwrite``. Returns {label: [paths]}.
+    ``overwrite``. ``dpi``: resolution of the PNGs. Returns {label: [paths]}.
     """
     plt = _plt()
     out = Path(out_dir)
@@ -546,7 +547,7 @@ def make_figures(
             _reduced_banner(fig, analysis, banner)
             fig.tight_layout(rect=(0, 0, 1, 0.97) if banner else (0, 0, 1, 1))
             for p in targets[lab]:
-                fig.savefig(p, dpi=120)
+                fig.savefig(p, dpi=dpi)
         finally:
             plt.close(fig)
     return targets

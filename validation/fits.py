@@ -882,7 +882,7 @@ def fit_thvar(
 # --------------------------------------------------------------------------- azimuth
 
 
-def azimuth_flatness(azimuth: Any, *, bin_deg: float = 5.0) -> Fit:
+def azimuth_flatness(azimuth: Any, *, bin_deg: float = 5.0, theta: Any = None) -> Fit:
     """Flatness of the azimuth of the main axis: deviation per bin and a chi^2 test.
 
     Angles (radians) are wrapped into [0, 2 pi) and histogrammed in bins of
@@ -890,9 +890,19 @@ def azimuth_flatness(azimuth: Any, *, bin_deg: float = 5.0) -> Fit:
     largest |count / expected - 1| over bins (the paper: < 2 % for 5-degree bins),
     ``rms_rel_dev`` the rms; ``expected_rel_noise`` = 1 / sqrt(expected count) is
     what pure counting noise gives per bin. Quality: scipy.stats.chisquare against
-    the flat law.
+    the flat law. With ``theta``, axes with Theta = 0 exactly (vertical: the azimuth
+    is undefined and reported as 0, e.g. bridges based on the flat floor) are left
+    out and counted in ``extra['undefined']``.
     """
     phi = np.asarray(azimuth, dtype=np.float64)
+    undefined = 0
+    if theta is not None:
+        th = np.asarray(theta, dtype=np.float64)
+        if th.shape != phi.shape:
+            raise ValueError("azimuth_flatness: theta and azimuth must have the same length")
+        vertical = th == 0
+        undefined = int(vertical.sum())
+        phi = phi[~vertical]
     phi = np.mod(phi[np.isfinite(phi)], 2 * math.pi)
     nb = 360.0 / bin_deg
     if abs(nb - round(nb)) > 1e-9 or nb < 2:
@@ -919,7 +929,13 @@ def azimuth_flatness(azimuth: Any, *, bin_deg: float = 5.0) -> Fit:
         quality=q,
         n_used=int(phi.size),
         method=f"histogram in {bin_deg:g}-degree bins, chisquare against flat",
-        extra={"edges": edges, "counts": counts, "rel_dev": rel, "expected_rel_noise": noise},
+        extra={
+            "edges": edges,
+            "counts": counts,
+            "rel_dev": rel,
+            "expected_rel_noise": noise,
+            "undefined": undefined,
+        },
     )
 
 
@@ -1371,7 +1387,7 @@ def analyse(
         # azimuth, fig8, crossover
         e, f, _ = _try(
             "azimuth",
-            lambda t: azimuth_flatness(t["azimuth"], bin_deg=opt.azimuth_bin_deg),
+            lambda t: azimuth_flatness(t["azimuth"], bin_deg=opt.azimuth_bin_deg, theta=t["theta"]),
             lin,
             None,
             failures,

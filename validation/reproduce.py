@@ -69,6 +69,7 @@ class Preset:
       in cycles (``None``: detected steady state); `max_warmup`: its budget.
     - `n_boot`: bootstrap replicates; `reduced`: flag "reduced statistics".
     - `analysis`: overrides of `AnalysisOptions` (e.g. lower per-n minimum counts).
+    - `figure_dpi`: resolution of the PNG figures.
     """
 
     name: str
@@ -82,6 +83,7 @@ class Preset:
     reduced: bool = True
     description: str = ""
     analysis: dict[str, Any] = dataclasses.field(default_factory=dict)
+    figure_dpi: int = 120
 
 
 # Amplitudes measured with this simulator's defaults (MC T = 0.02, 300 sweeps, N = 1000,
@@ -102,6 +104,7 @@ PRESETS: dict[str, Preset] = {
         description="CI smoke test: N = 250, 3 configurations per Phi, 2 warm-up cycles, "
         "one cycle apart (correlated); exercises every step, measures nothing",
         analysis={"theta_min_count": 5, "lsq_min_count": 2, "nu_min_count": 2, "nonlinear": False},
+        figure_dpi=40,
     ),
     "quick": Preset(
         name="quick",
@@ -288,8 +291,9 @@ def reproduce(
 
     **Arguments:**
 
-    - `out_dir`: where results.*, bridges.csv, configs.csv and the figures go.
-      Existing outputs are refused (FileExistsError) unless `force`.
+    - `out_dir`: where results.*, bridges.csv, configs.csv and the figures go. A
+      finished job there (results.json present) is refused (FileExistsError) unless
+      `force`; an unfinished one is continued (runs resumed, partial outputs replaced).
     - `preset`: a name of `PRESETS` or a `Preset`.
     - `runs`: stored run files to analyse instead of simulating (``--from``).
     - `runs_dir`: where new runs go (default ``<out_dir>/runs``); existing run files
@@ -306,11 +310,16 @@ def reproduce(
         raise ValueError(f"seed must be >= 0, got {seed}")
     out = Path(out_dir)
     old = existing_outputs(out)
-    if old and not force:
+    # results.json is written last: without it the folder holds an unfinished job (killed
+    # while simulating, analysing or plotting), which is continued; its partial outputs
+    # are replaced. A finished job is refused unless `force`.
+    if old and not force and (out / "results.json").exists():
         raise FileExistsError(
             f"{out} already holds outputs ({', '.join(x.name for x in old[:4])}...): "
             "pass --force to replace them, or choose another --out"
         )
+    if old and not (out / "results.json").exists():
+        _log(progress, f"{out}: unfinished job found; continuing it (partial outputs replaced)")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if runs:
@@ -342,7 +351,10 @@ def reproduce(
     _log(progress, f"fitting ({options.n_boot} bootstrap replicates over configurations)")
     an = analyse(bridges, configs, options, progress=progress)
     t_fit = time.perf_counter() - t0 - t_sim - t_br
-    reduced = bool(p.reduced) if not runs else False
+    per_phi = configs.groupby("phi_target")["config"].count()
+    n_sph = int(configs["n_spheres"].min()) if "n_spheres" in configs else 0
+    # stored runs: "reduced" when smaller than the paper's data set (N ~ 2200, 100 per Phi)
+    reduced = bool(p.reduced) if not runs else bool(n_sph < 2000 or int(per_phi.min()) < 100)
     meta = {
         "preset": p.name if not runs else "from-runs",
         "description": p.description if not runs else "stored runs",
@@ -361,15 +373,18 @@ def reproduce(
         "python": platform.python_version(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
-    banner = (
-        f"reduced statistics ({p.name} preset: N = {p.n}, {p.configs} configurations per Φ)"
-        if reduced
-        else None
-    )
+    banner = None
+    if reduced:
+        banner = (
+            f"reduced statistics ({p.name} preset: N = {p.n}, {p.configs} configurations per Φ)"
+            if not runs
+            else f"reduced statistics (stored runs: N = {n_sph}, {int(per_phi.min())}+ "
+            "configurations per Φ)"
+        )
     figs: dict[str, list[Path]] = {}
     if make_figures:
         _log(progress, "plotting")
-        figs = _figures.make_figures(an, out, overwrite=True, banner=banner)
+        figs = _figures.make_figures(an, out, overwrite=True, banner=banner, dpi=p.figure_dpi)
     t_plot = time.perf_counter() - t0 - t_sim - t_br - t_fit
     meta["wall_s"]["plot"] = t_plot
     rep = _report.write_report(an, out, meta=meta, overwrite=True)

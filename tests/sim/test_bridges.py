@@ -339,3 +339,34 @@ def test_small_delaunay_cocircular_is_a_triangulation(m):
     b = xy[tris[:, 2]] - xy[tris[:, 0]]
     area = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum()
     assert area == pytest.approx(0.5 * m * np.sin(2 * np.pi / m), rel=1e-12)
+
+
+def test_sequential_deposit_has_no_bridges():
+    """The paper: bridges "cannot be formed by the sequential placement of individual
+    particles" -- a drop-and-roll deposit has none, with recorded or inferred triplets."""
+    if not hasattr(sim, "deposit"):
+        pytest.skip("sim.deposit (issue 4) not available")
+    p = sim.deposit(150, lx=6.0, ly=6.0, seed=3)
+    cat = find_bridges(p)
+    assert len(cat) == 0 and list(cat.table.columns) == list(sim.bridges.TABLE_COLUMNS)
+    s = cat.summary()
+    assert (
+        s["n_bridges"] == 0 and s["fraction_in_bridges"] == 0.0 and np.isnan(s["linear_fraction"])
+    )
+    q, rep = sim.infer_supports(p, floor_z=0.0)
+    assert rep.n_no_triplet == 0 and len(find_bridges(q)) == 0
+
+
+def test_bridge_longer_than_half_the_box():
+    """A chain spanning more than half the box along x (a minimum image taken from one
+    member would fold it): unwrapping along the mutual graph keeps it straight."""
+    n = 12
+    pts, sup, base = zigzag_bridge(n)  # length 11 * 0.866 = 9.5 along x
+    box = (14.0, 8.0, 6.0)
+    ref = find_bridges(as_packing(pts, sup, base, box=(40.0, 40.0, 6.0))).table.iloc[0]
+    for sx in (0.3, 5.0, 9.0):
+        cat = find_bridges(as_packing(pts, sup, base, box=box, shift=(sx, 2.0, 0.0)))
+        row = cat.table.iloc[0]
+        assert row.end_to_end == pytest.approx(ref.end_to_end, abs=TOL)
+        assert row.base_extension == pytest.approx(ref.base_extension, abs=TOL)
+        assert row.theta == pytest.approx(0.0, abs=TOL) and row.linear

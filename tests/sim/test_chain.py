@@ -229,3 +229,21 @@ def test_detected_warmup_and_measured_spacing(tmp_path):
     assert run.spacing == max(1, math.ceil(2 * tau))
     assert np.all(np.diff(run.cycles) == run.spacing)
     assert run.cycles[0] == stop - 1 + run.spacing
+
+
+@needs_sim
+def test_failed_warmup_is_kept_and_continues_with_a_larger_budget(tmp_path):
+    kw = {"configs": 2, "seed": 5, "every": 1, "window": 5, "progress": False, **TINY}
+    out = tmp_path / "r.h5"
+    with pytest.raises(sim.SteadyStateError, match="max_warmup = 10"):
+        run_chain(out, max_warmup=10, **kw)
+    assert sim.load_run(out).phase == "failed"
+    with pytest.raises(sim.SteadyStateError):
+        run_chain(out, resume=True, progress=False)  # same budget: same verdict
+    with pytest.raises(ValueError, match="only be raised"):
+        run_chain(out, resume=True, max_warmup=5, progress=False)
+    run_chain(out, resume=True, max_warmup=200, progress=False)
+    ref = run_chain(tmp_path / "ref.h5", max_warmup=200, **kw)
+    a, b = sim.load_run(out), sim.load_run(ref)
+    assert a.warmup_cycles == b.warmup_cycles > 10
+    assert len(a) == len(b) == 2 and all(x.equals(y) for x, y in zip(a, b, strict=True))

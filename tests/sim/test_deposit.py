@@ -63,7 +63,7 @@ def test_deposit_without_base_rests_on_floor():
     [
         (dict(n=-1), "n must"),
         (dict(lx=0.0), "lx"),
-        (dict(lx=3.0), "box too small"),
+        (dict(lx=3.0), "too small"),
         (dict(stability="friction"), "stability"),
         (dict(base="hexagonal"), "base"),
         (dict(base_coverage=0.7), "base_coverage"),
@@ -73,3 +73,22 @@ def test_deposit_bad_input(kwargs, match):
     args = dict(n=5, lx=6.0, ly=6.0, seed=0) | kwargs
     with pytest.raises(ValueError, match=match):
         sim.deposit(args.pop("n"), **args)
+
+
+def test_check_packing_detects_violations(dep):
+    i = int(np.flatnonzero(~dep.is_base)[-1])  # last deposited: nothing rests on it
+    pts = np.array(dep.points)
+    pts[i, 2] += 0.01  # lifted off its supports
+    rep = sim.check_packing(dep.replace(points=pts))
+    assert not rep.ok and rep.bad_support == (i,)
+    j = int(dep.supports[i][dep.supports[i] >= 0][0])
+    pts = np.array(dep.points)
+    pts[i] = pts[j] + [0.0, 0.0, 0.9]  # overlap with a support
+    rep = sim.check_packing(dep.replace(points=pts))
+    assert rep.n_overlaps >= 1 and rep.max_overlap > 0.09
+    stable = np.array(dep.stable)
+    stable[i] = False  # unstable but keeps a support record
+    rep = sim.check_packing(dep.replace(stable=stable))
+    assert rep.bad_sentinel == (i,) and rep.n_unstable == 1
+    with pytest.raises(sim.PackingInvariantError):
+        rep.raise_if_failed()

@@ -112,7 +112,8 @@ def _same_runs(a_dir, b_dir, names):
 
 @needs_sim
 def test_local_processes_and_dask_give_the_serial_result(tmp_path):
-    from dask.distributed import LocalCluster
+    distributed = pytest.importorskip("dask.distributed")  # the [distributed] extra
+    LocalCluster = distributed.LocalCluster
 
     serial = run_ensemble(dict(TINY), out_dir=tmp_path / "serial", workers=1, progress=False)
     assert [r["ok"] for r in serial] == [True, True]

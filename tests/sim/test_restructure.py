@@ -101,3 +101,33 @@ def test_params_roundtrip_and_validation():
             sim.RestructureParams(**bad)
     with pytest.raises(ValueError, match="unknown"):
         sim.RestructureParams.from_dict({"amplitud": 0.3})
+
+
+@pytest.mark.slow
+def test_physics_of_a_2000_sphere_deposit():
+    """After a few cycles: Z near the paper's 4.6 +- 0.1, most spheres in mutual
+    stabilisations, Z consistent with 6 - 2 M / N (few contacts outside triplets), no
+    unstable sphere. Seed noise at N = 2000: Z +- 0.02, Phi +- 0.003."""
+    p = sim.deposit(2000, lx=10.0, ly=10.0, seed=1)
+    pr = sim.RestructureParams()
+    for c in range(4):
+        p, info = sim.restructure(p, pr, seed=[7, c], return_info=True, check=True)
+        assert info.n_unstable <= 2
+    z = sim.coordination(p)
+    n_mob = p.n - p.n_base
+    m = len(sim.mutual_pairs(p))
+    assert 4.4 < z < 4.8
+    assert abs(z - (6 - 2 * m / n_mob)) < 0.15
+    assert sim.mutual_fraction(p) > 0.6
+    assert 0.50 < sim.volume_fraction(p) < 0.58
+
+
+def test_seed_forms(dep):
+    pr = sim.RestructureParams(mc_sweeps=5)
+    ss = np.random.SeedSequence(42)
+    a = sim.restructure(dep, pr, seed=ss)
+    b = sim.restructure(dep, pr, seed=ss)  # not advanced by use
+    assert a.equals(b)
+    assert a.equals(sim.restructure(dep, pr, seed=42))
+    with pytest.raises(ValueError, match="seed"):
+        sim.restructure(dep, pr, seed=None)

@@ -27,14 +27,18 @@ from theory import (
     sin_half_gaussian_pdf,
 )
 
-PAPER_B0 = ModelParams(a=0.55, b=0.0, c=1.0, delta1=math.sqrt(0.093 * 0.55), delta2=0.3,
-                       sigma0_2=0.02)
+PAPER_B0 = ModelParams(
+    a=0.55, b=0.0, c=1.0, delta1=math.sqrt(0.093 * 0.55), delta2=0.3, sigma0_2=0.02
+)
 
 
 @pytest.mark.parametrize("s", [0.0, 0.5, 4.0, 40.0])
 def test_gaussian_theta_pdf_normalised_with_Thvar_variance(s):
-    var = float(mean_angle_variance(s, a=PAPER_B0.a, sigma_eq2=PAPER_B0.sigma_eq2,
-                                    sigma0_2=PAPER_B0.sigma0_2))
+    var = float(
+        mean_angle_variance(
+            s, a=PAPER_B0.a, sigma_eq2=PAPER_B0.sigma_eq2, sigma0_2=PAPER_B0.sigma0_2
+        )
+    )
     f = lambda x: float(gaussian_theta_pdf(x, s, params=PAPER_B0))
     norm = integrate.quad(f, -np.inf, np.inf)[0]
     second = integrate.quad(lambda x: x * x * f(x), -np.inf, np.inf)[0]
@@ -56,8 +60,9 @@ def test_predicted_b0_is_exact_gaussian():
 
 
 def test_predicted_b_nonzero_kde_and_exact_moments():
-    """KDE of 5000 paths of a 20000-path ensemble: normalised (fine-grid trapezoid), and its mean equals the sample mean
-    (a Gaussian KDE preserves it), which must lie within 3 SE of the exact mean."""
+    """KDE of 5000 paths of a 20000-path ensemble: normalised (fine-grid trapezoid), and
+    its mean equals the sample mean (a Gaussian KDE preserves it), which must lie within
+    3 SE of the exact mean."""
     p = ModelParams(a=0.55, b=2.0, c=1.5, delta1=0.3, delta2=0.6, sigma0_2=0.05)
     s = [1.0, 4.0]
     d = predicted_theta_distributions(p, s, n_paths=20_000, seed=3, dt=0.05, max_kde_samples=5000)
@@ -79,8 +84,9 @@ def test_predicted_b_nonzero_kde_and_exact_moments():
 @pytest.mark.parametrize("upper", [math.pi / 2, math.pi])
 @pytest.mark.parametrize("sigma", [0.05, 0.3, 1.0, 3.0])
 def test_sin_half_gaussian_normalised(sigma, upper):
-    total = integrate.quad(lambda t: float(sin_half_gaussian_pdf(t, sigma, upper=upper)), 0,
-                           upper, epsrel=1e-12)[0]
+    total = integrate.quad(
+        lambda t: float(sin_half_gaussian_pdf(t, sigma, upper=upper)), 0, upper, epsrel=1e-12
+    )[0]
     assert total == pytest.approx(1.0, abs=1e-10)
     # closed form on (0, inf) via the Dawson function, for the tail-free case
     if 6 * sigma < upper:

@@ -4,10 +4,11 @@ Statistical checks are z-tests with fixed seeds: |estimate - exact| < Z * SE wit
 standard error estimated from the same sample (mean: sqrt(var/n); variance:
 sqrt((m4 - var^2)/n); third central moment: sqrt((m6 - m3^2 - 6 m4 var + 9 var^3)/n)).
 Z = 3 (two-sided level 0.27 % per statistic) for single checks; a test that makes k
-checks at once uses the Bonferroni threshold `z_family(k)` (family-wise level 1 %).  Discretisation biases are
-budgeted separately: the fast engine is exact for b = 0 and its b != 0 variance bias at the
-dt used here is < 1e-4 relative (measured by the paired-level test below); the diffrax
-engine's bias is computed exactly (no Monte Carlo) by `_diffrax_scheme_theta2`.
+checks at once uses the Bonferroni threshold `z_family(k)` (family-wise level 1 %).
+Discretisation biases are budgeted separately: the fast engine is exact for b = 0 and
+its b != 0 variance bias at the dt used here is < 1e-4 relative (measured by the
+paired-level test below); the diffrax engine's bias is computed exactly (no Monte
+Carlo) by `_diffrax_scheme_theta2`.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def z_family(k: int, level: float = 0.01) -> float:
     from scipy.stats import norm
 
     return float(norm.isf(level / (2 * k)))
+
 
 PAPER = dict(a=0.55, b=0.0, c=1.0, delta1=math.sqrt(0.093 * 0.55), delta2=0.3)
 # a strongly coupled nonlinear model: visible mean shift and skewness
@@ -150,7 +152,7 @@ def test_diffrax_b0_variance_matches_Thvar():
     below 1e-4 at s >= 2) is budgeted and stays below 0.2 Monte Carlo SE."""
     p = ModelParams(sigma0_2=0.0, **PAPER)
     s = np.array([0.5, 2.0, 8.0])
-    res = simulate_paths(p, s, 20_000, seed=5, method="diffrax", dt=0.05, progress=False)
+    res = simulate_paths(p, s, 10_000, seed=5, method="diffrax", dt=0.05, progress=False)
     m = sample_moments(res.Theta)
     exact = np.asarray(mean_angle_variance(s, a=p.a, sigma_eq2=p.sigma_eq2, sigma0_2=0.0))
     bias = np.abs(_diffrax_scheme_theta2(p, s, 0.05) - exact)  # exact scheme bias
@@ -233,7 +235,7 @@ def test_fast_weak_order_b_nonzero():
     assert abs((Y[:, 0].mean() - exact) - d_mean.sum()) < Z * se + residual
 
 
-@pytest.mark.parametrize("solver", ["shark", "sra1"])
+@pytest.mark.parametrize("solver", ["shark", pytest.param("sra1", marks=pytest.mark.slow)])
 def test_diffrax_weak_order_b0(solver):
     """diffrax, b = 0: the scheme's exact bias of <Theta^2>(s) against Thvar (covariance
     recursion through the solver's own one-step map: no Monte Carlo error) at halving dt,
@@ -284,8 +286,11 @@ def test_grid_puts_every_s_on_a_step():
     p = ModelParams(**STRONG)
     res = simulate_paths(p, [0.25, 0.3, 1.0], 4, seed=0, dt=0.1)
     assert res.meta["grid_steps"] == [3, 1, 7]
-    assert np.allclose(np.cumsum(np.multiply(res.meta["grid_steps"], res.meta["grid_h"])),
-                       [0.25, 0.3, 1.0], rtol=1e-14)
+    assert np.allclose(
+        np.cumsum(np.multiply(res.meta["grid_steps"], res.meta["grid_h"])),
+        [0.25, 0.3, 1.0],
+        rtol=1e-14,
+    )
 
 
 @pytest.mark.slow

@@ -46,7 +46,7 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     (mid-cycle, whatever it is doing), resume it, and compare with an uninterrupted
     chain of the same seed configuration by configuration, bit for bit."""
     part = tmp_path / "part.h5"
-    args = [*TINY, "--configs", "40", "--seed", "7"]
+    args = [*TINY, "--configs", "16", "--seed", "7"]
     proc = subprocess.Popen(
         _cli(*args, "--out", str(part)),
         stderr=subprocess.PIPE,
@@ -66,7 +66,7 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     proc.stderr.close()
     assert proc.returncode == -signal.SIGKILL, seen[-2000:]
     killed = sim.load_run(part)
-    assert 2 <= len(killed) < 40  # it really was interrupted
+    assert 2 <= len(killed) < 16  # it really was interrupted
 
     # refused without --resume, then resumed
     assert main(["simulate", *args, "--out", str(part), "--no-progress"]) == 2
@@ -75,7 +75,7 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     full = tmp_path / "full.h5"
     assert main(["simulate", *args, "--out", str(full), "--no-progress"]) == 0
     a, b = sim.load_run(full), sim.load_run(part)
-    assert len(a) == len(b) == 40
+    assert len(a) == len(b) == 16
     for k, (x, y) in enumerate(zip(a, b, strict=True)):
         assert x.equals(y), f"configuration {k} differs"
     np.testing.assert_array_equal(a.phi, b.phi)

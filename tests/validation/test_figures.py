@@ -10,7 +10,9 @@ from validation import figures
 
 def test_every_figure_written(synthetic_analysis, tmp_path):
     # PNG only here (the end-to-end smoke test checks the PDFs too)
-    paths = figures.make_figures(synthetic_analysis, tmp_path, banner="synthetic", formats=("png",))
+    paths = figures.make_figures(
+        synthetic_analysis, tmp_path, banner="synthetic", formats=("png",), dpi=40
+    )
     assert set(paths) == set(figures.FIGURES)
     for ps in paths.values():
         assert [p.suffix for p in ps] == [".png"]

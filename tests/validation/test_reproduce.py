@@ -46,19 +46,34 @@ def test_smoke_preset_writes_everything(smoke_out):
 
 
 def test_existing_outputs_are_refused(smoke_out, capsys):
+    before = (smoke_out / "results.json").read_bytes()
     rc = main(["reproduce", "--preset", "smoke", "--out", str(smoke_out), "--no-progress"])
     assert rc == 2
     assert "--force" in capsys.readouterr().err
+    assert (smoke_out / "results.json").read_bytes() == before
 
 
 def test_from_stored_runs(smoke_out, tmp_path):
     runs = sorted(str(p) for p in (smoke_out / "runs").glob("*.h5"))
     out = tmp_path / "again"
     rc = main(
-        ["reproduce", "--from", *runs, "--out", str(out), "--bootstrap", "0", "--no-progress"]
+        [
+            "reproduce",
+            "--preset",
+            "smoke",  # the smoke analysis options (no nonlinear fit)
+            "--from",
+            *runs,
+            "--out",
+            str(out),
+            "--bootstrap",
+            "0",
+            "--no-figures",
+            "--no-progress",
+        ]
     )
     assert rc == 0
-    res = _check_outputs(out, reduced=False)
+    res = _check_outputs(out, reduced=True, figs=False)  # N = 250 < 2000: reduced
+    assert not (out / "figflin.png").exists()
     # same runs, same bridges: the same measured Z and Phi
     ref = json.loads((smoke_out / "results.json").read_text())
     assert res["Z"]["value"] == pytest.approx(ref["Z"]["value"], rel=1e-12)
@@ -86,3 +101,23 @@ def test_quick_preset(tmp_path):
     res = _check_outputs(out, reduced=True)
     for k in report.REQUIRED_KEYS:
         assert res[k]["value"] is not None, k
+
+
+def test_unfinished_job_is_continued(smoke_out, tmp_path):
+    # a job killed after its chains (runs and a partial table exist, no results.json)
+    import shutil
+
+    out = tmp_path / "killed"
+    shutil.copytree(smoke_out / "runs", out / "runs")
+    (out / "bridges.csv").write_text("partial")
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.h5")}
+    rc = main(
+        ["reproduce", "--preset", "smoke", "--out", str(out), "--no-figures", "--no-progress"]
+    )
+    assert rc == 0
+    assert (out / "bridges.csv").read_text() != "partial"
+    ref = json.loads((smoke_out / "results.json").read_text())
+    res = json.loads((out / "results.json").read_text())
+    # the complete runs were resumed, not redone: same configurations, same numbers
+    assert res["Z"]["value"] == pytest.approx(ref["Z"]["value"], rel=1e-12)
+    assert len(list((out / "runs").glob("*.h5"))) == len(stamps)

@@ -30,7 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--preset",
         choices=("smoke", "quick", "paper"),
         default="quick",
-        help="size of the job (default quick: reduced statistics)",
+        help="size of the job (default quick: reduced statistics); with --from, the "
+        "analysis options and bootstrap size of that preset",
     )
     parser.add_argument("--out", default=None, help="output folder (default out/reproduce-PRESET)")
     parser.add_argument(

@@ -27,7 +27,9 @@ def _float_list(text: str) -> list[float]:
     try:
         vals = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--s: expected comma-separated numbers, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"--s: expected comma-separated numbers, got {text!r}"
+        ) from None
     if not vals:
         raise argparse.ArgumentTypeError("--s: empty list")
     return vals

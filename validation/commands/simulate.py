@@ -31,7 +31,7 @@ from typing import Any
 
 HELP = "Run steady-state restructuring chains and store configurations (HDF5)"
 
-DEFAULT_CALIBRATION_AMPLITUDES = "0.05,0.1,0.2,0.3,0.5"
+DEFAULT_CALIBRATION_AMPLITUDES = "0.05,0.1,0.15,0.2,0.3"
 
 
 def _list(kind: type) -> Any:
@@ -109,11 +109,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--warmup", type=int, help="fixed warm-up cycles (default: detect the steady state)"
     )
-    parser.add_argument("--max-warmup", type=int, default=2000, help="warm-up budget (cycles)")
+    parser.add_argument("--max-warmup", type=int, help="warm-up (and tau) budget in cycles (2000)")
     parser.add_argument(
-        "--min-tau-cycles", type=int, default=100, help="steady cycles to measure tau on"
+        "--min-tau-cycles", type=int, help="steady cycles to measure tau on, at least (100)"
     )
-    parser.add_argument("--window", type=int, default=20, help="steady-state test window")
+    parser.add_argument("--window", type=int, help="steady-state test window in cycles (20)")
     add_params_arguments(parser)
     parser.add_argument("--calibration", help="calibration table (JSON) for --phi")
     parser.add_argument(
@@ -202,9 +202,9 @@ def _run(args: argparse.Namespace) -> int:
             for key in ("lx", "ly", "every", "warmup"):
                 if getattr(args, key) is not None:
                     sweep[key] = getattr(args, key)
-            sweep.update(
-                max_warmup=args.max_warmup, window=args.window, min_tau_cycles=args.min_tau_cycles
-            )
+            for key in ("max_warmup", "window", "min_tau_cycles"):
+                if getattr(args, key) is not None:
+                    sweep[key] = getattr(args, key)
             if params is not None:
                 sweep["params"] = params.to_dict()
             if args.calibration:

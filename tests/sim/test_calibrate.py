@@ -1,0 +1,149 @@
+"""Volume-fraction calibration: Phi(A) measured on a tiny system, and its inversion."""
+
+import json
+
+import pytest
+
+import sim
+from sim.calibrate import CalibrationTable, amplitude_for_phi, calibrate
+from validation.cli import main
+
+needs_sim = pytest.mark.skipif(
+    not all(hasattr(sim, k) for k in ("deposit", "restructure", "RestructureParams")),
+    reason="simulator core (issue 4) not available",
+)
+
+
+def _table(amps, phis, steady=None):
+    k = len(amps)
+    return CalibrationTable(
+        n=250,
+        lx=5.0,
+        ly=5.0,
+        seed=0,
+        cycles=100,
+        params={"mc_sweeps": 300, "mc_temperature": 0.02},
+        amplitude=tuple(amps),
+        phi=tuple(phis),
+        phi_se=(0.001,) * k,
+        Z=(4.5,) * k,
+        Z_se=(0.01,) * k,
+        tau_phi=(2.0,) * k,
+        warmup=(10,) * k,
+        steady=tuple(steady) if steady else (True,) * k,
+        unstable=(0.0,) * k,
+    )
+
+
+def test_inversion_interpolates_and_refuses_what_it_cannot_reach():
+    t = _table([0.1, 0.3, 0.5], [0.575, 0.55, 0.54])
+    assert amplitude_for_phi(0.575, t) == pytest.approx(0.1)
+    assert amplitude_for_phi(0.545, t) == pytest.approx(0.4)
+    with pytest.raises(ValueError, match=r"outside the calibrated range \[0.5400, 0.5750\]"):
+        amplitude_for_phi(0.60, t)
+    with pytest.raises(ValueError, match="mc_sweeps, mc_temperature"):
+        amplitude_for_phi(0.60, t)
+    with pytest.raises(ValueError, match="phi"):
+        amplitude_for_phi(0.9, t)
+    with pytest.raises(ValueError, match="not monotone"):
+        amplitude_for_phi(0.56, _table([0.1, 0.3, 0.5], [0.575, 0.55, 0.56]))
+    # amplitudes without a detected steady state are not used
+    t2 = _table([0.1, 0.3, 0.5], [0.575, 0.55, 0.54], steady=[False, True, True])
+    with pytest.raises(ValueError, match="outside"):
+        amplitude_for_phi(0.57, t2)
+
+
+def test_table_round_trip_and_bad_files(tmp_path):
+    t = _table([0.1, 0.3], [0.575, 0.55])
+    t.save(tmp_path / "c.json")
+    assert CalibrationTable.load(tmp_path / "c.json") == t
+    with pytest.raises(FileExistsError):
+        t.save(tmp_path / "c.json")
+    (tmp_path / "x.json").write_text(json.dumps({"format": "other"}))
+    with pytest.raises(ValueError, match="not a bridgestat calibration"):
+        CalibrationTable.load(tmp_path / "x.json")
+    (tmp_path / "y.json").write_text("{")
+    with pytest.raises(ValueError, match="not JSON"):
+        CalibrationTable.load(tmp_path / "y.json")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "word"),
+    [
+        ({"amplitudes": [0.1, -0.2]}, "amplitude"),
+        ({"amplitudes": [0.1, 0.1]}, "duplicates"),
+        ({"amplitudes": []}, "at least one"),
+        ({"n": 0}, "n (number of spheres)"),
+        ({"cycles": 5}, "cycles"),
+    ],
+)
+def test_bad_calibration_input(kwargs, word):
+    base = {"n": 250, "amplitudes": [0.1], "seed": 0, "cycles": 30, "lx": 5.0, "ly": 5.0}
+    base.update(kwargs)
+    n = base.pop("n")
+    amps = base.pop("amplitudes")
+    with pytest.raises(ValueError, match=word.replace("(", r"\(").replace(")", r"\)")):
+        calibrate(n, amps, progress=False, **base)
+
+
+@needs_sim
+def test_phi_falls_with_the_amplitude(tmp_path, capsys):
+    """Small A leaves the packing denser than large A (ALGORITHMS.md section 5: 0.575 at
+    A = 0.1 against 0.539 at 0.5). Asserted as a difference of more than 3 combined
+    block standard errors; the CLI writes table, CSV and plots."""
+    out = tmp_path / "cal"
+    rc = main(
+        [
+            "calibrate",
+            "--n",
+            "250",
+            "--lx",
+            "5",
+            "--ly",
+            "5",
+            "--amplitudes",
+            "0.1,0.5",
+            "--cycles",
+            "40",
+            "--window",
+            "5",
+            "--out",
+            str(out),
+            "--target",
+            "0.9",
+            "--no-progress",
+        ]
+    )
+    assert rc == 1  # the 0.9 target is refused, the table is written
+    assert "phi (target volume fraction)" in capsys.readouterr().err
+    t = CalibrationTable.load(out / "calibration.json")
+    for ext in ("csv", "png", "pdf"):
+        assert (out / f"calibration.{ext}").stat().st_size > 0
+    assert t.amplitude == (0.1, 0.5) and all(t.steady), t.warmup
+    diff = t.phi[0] - t.phi[1]
+    assert diff > 3 * (t.phi_se[0] ** 2 + t.phi_se[1] ** 2) ** 0.5, (t.phi, t.phi_se)
+    mid = 0.5 * (t.phi[0] + t.phi[1])
+    a = amplitude_for_phi(mid, t)
+    assert 0.1 < a < 0.5
+    assert (
+        main(
+            [
+                "calibrate",
+                "--n",
+                "250",
+                "--lx",
+                "5",
+                "--ly",
+                "5",
+                "--amplitudes",
+                "0.1",
+                "--cycles",
+                "30",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
+    assert "exists" in capsys.readouterr().err
