@@ -114,14 +114,14 @@ def main() -> None:
             method="diffrax",
             diffrax_batch=batch,
             progress=False,
-            chunk_size=n if batch == "batched" else min(n, 20_000),
+            chunk_size=2**14 if batch == "batched" else min(n, 10_000),
         )
-        nn = n if batch == "batched" else min(n, 20_000)
+        nn = n if batch == "batched" else min(n, 10_000)  # vmap: timed on 1e4, scaled
         t_c = time.perf_counter()
         simulate_paths(PARAMS, S, nn, **kw)
         t_compile = time.perf_counter() - t_c
         t = best_of(lambda kw=kw, nn=nn: simulate_paths(PARAMS, S, nn, **kw), reps) * n / nn
-        rows.append((f"diffrax ShARK, {batch} (first call {t_compile:.1f} s)", t))
+        rows.append((f"diffrax ShARK, {batch} (first call incl. compile {t_compile:.1f} s)", t))
 
     print("\n| engine | wall (s) | path-steps/s | ratio to numpy |")
     print("|---|---|---|---|")

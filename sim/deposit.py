@@ -23,7 +23,6 @@ Only spheres already at rest are present, so no mutual stabilisation can form.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -162,7 +161,6 @@ def deposit(
     rng = np.random.default_rng(s_xy)
     xy = rng.random((int(n), 2)) * np.array([lx, ly])
     counters = np.zeros(dr.N_COUNTERS, dtype=np.int64)
-    t0 = time.perf_counter()
     dr.sequential_deposit(
         pos,
         is_base,
@@ -184,7 +182,6 @@ def deposit(
         s_eng,
         counters,
     )
-    _ = time.perf_counter() - t0
     if counters[5]:
         raise RuntimeError(f"deposit: neighbour buffer overflow ({counters[5]} times)")
     out = Packing(

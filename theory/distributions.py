@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import integrate, optimize, stats
@@ -94,8 +95,9 @@ class ThetaDistribution:
     var: float
     m3: float
     gaussian: bool
-    samples: np.ndarray | None = None
+    samples: np.ndarray | None = field(default=None, repr=False, compare=False)
     bw_method: str | float | None = None
+    _kde: Any = field(default=None, repr=False, compare=False)
 
     @property
     def skewness(self) -> float:
@@ -109,20 +111,9 @@ class ThetaDistribution:
             )
         if self.samples is None:
             raise ValueError("ThetaDistribution.pdf: no ensemble samples for b != 0")
-        return _kde(self.samples, self.bw_method)(x.ravel()).reshape(x.shape)
-
-
-_KDE_CACHE: dict[int, stats.gaussian_kde] = {}
-
-
-def _kde(samples: np.ndarray, bw_method) -> stats.gaussian_kde:
-    key = id(samples)
-    kde = _KDE_CACHE.get(key)
-    if kde is None or kde.dataset.shape[1] != samples.size:
-        kde = stats.gaussian_kde(samples, bw_method=bw_method)
-        _KDE_CACHE.clear()
-        _KDE_CACHE[key] = kde
-    return kde
+        if self._kde is None:  # built once, on first use (frozen: set via object.__setattr__)
+            object.__setattr__(self, "_kde", stats.gaussian_kde(self.samples, self.bw_method))
+        return self._kde(x.ravel()).reshape(x.shape)
 
 
 def predicted_theta_distributions(

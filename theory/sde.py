@@ -477,9 +477,8 @@ def _diffrax_solver_fn(
     n: int,
     solver: str,
     batch: str,
-    brownian: str = "unsafe",
 ):
-    key_ = (p, tuple(grid.tolist()), tuple(s.tolist()), n, solver, batch, brownian)
+    key_ = (p, tuple(grid.tolist()), tuple(s.tolist()), n, solver, batch)
     if key_ in _DIFFRAX_CACHE:
         return _DIFFRAX_CACHE[key_]
     jax, jnp, jr, diffrax, _ = _jax()
@@ -505,19 +504,9 @@ def _diffrax_solver_fn(
         def diffusion(t, y, args):
             return coeff
 
-        if brownian == "unsafe":
-            bm = diffrax.UnsafeBrownianPath(
-                shape=(2, *shape), key=kw, levy_area=diffrax.SpaceTimeLevyArea
-            )
-        else:  # "vbt:<tol>": one Brownian path for every grid (paired noise across dt)
-            bm = diffrax.VirtualBrownianTree(
-                0.0,
-                t1,
-                tol=float(brownian.split(":")[1]),
-                shape=(2, *shape),
-                key=kw,
-                levy_area=diffrax.SpaceTimeLevyArea,
-            )
+        bm = diffrax.UnsafeBrownianPath(
+            shape=(2, *shape), key=kw, levy_area=diffrax.SpaceTimeLevyArea
+        )
         terms = diffrax.MultiTerm(diffrax.ODETerm(drift), _padded_noise_term()(diffusion, bm))
         sol = diffrax.diffeqsolve(
             terms,
@@ -598,38 +587,6 @@ def _run_diffrax(
             bar.update(m)
     meta = {"grid_steps": n_steps.tolist(), "grid_h": h.tolist(), "solver": solver, "batch": batch}
     return Theta, theta, phi, meta
-
-
-def _diffrax_paired_levels(
-    p: ModelParams,
-    s_end: float,
-    n_paths: int,
-    dts: Sequence[float],
-    *,
-    seed: int,
-    solver: str = "shark",
-) -> np.ndarray:
-    """Theta(s_end) from the diffrax engine at each dt in `dts` with paired noise.
-
-    The same `VirtualBrownianTree` (same key, tolerance below the smallest dt) drives every
-    grid, so differences between step sizes are discretisation error only.  For weak
-    convergence checks (tests, benchmark).  Returns Theta[n_paths, len(dts)].
-    """
-    _, _, jr, _, _ = _jax()
-    s = np.array([float(s_end)])
-    tol_grid_h = float(min(dts))
-    out = np.empty((n_paths, len(dts)))
-    for j, dt in enumerate(dts):
-        n_steps, h = _interval_steps(s, float(dt), exact_linear=False)
-        grid = np.concatenate([[0.0], np.arange(1, n_steps[0] + 1) * h[0]])
-        grid[-1] = s_end
-        # the tree tolerance must not depend on dt: use the smallest grid of the family
-        fn = _diffrax_solver_fn(
-            p, grid, s, n_paths, solver, "batched", brownian=f"vbt:{tol_grid_h / 4}"
-        )
-        Th, _, _ = fn(jr.PRNGKey(seed))
-        out[:, j] = np.asarray(Th)[:, 0]
-    return out
 
 
 def _diffrax_linear_step_map(p: ModelParams, h: float, solver: str = "shark"):
@@ -746,7 +703,7 @@ def simulate_paths(
     - `dt`: maximal step; each interval between requested lengths is cut into equal steps
       <= dt.  Unused by `"fast"` when b = 0 (exact transitions between requested s).
     - `return_theta`, `return_phi`: also return theta(s), phi(s).
-    - `chunk_size`: paths per chunk (default 2^16 for fast, 2^15 for diffrax).
+    - `chunk_size`: paths per chunk (default 2^16 for fast, 2^14 for diffrax: measured best).
     - `progress`: show a tqdm bar (`None`: only on a terminal).
     - `workers`: threads for `"fast"` (default: the number of CPUs); does not change results.
     - `solver`: `"shark"` or `"sra1"` (diffrax only).
@@ -782,7 +739,7 @@ def simulate_paths(
             params, s_arr, n_paths, int(seed), float(dt), return_theta, return_phi, cs, progress, w
         )
     elif method == "diffrax":
-        cs = int(chunk_size or 2**15)
+        cs = int(chunk_size or 2**14)
         Th, th, ph, meta = _run_diffrax(
             params,
             s_arr,

@@ -4,18 +4,19 @@ Public API (explicit re-exports only).
 """
 
 # --- estimators, figures, report, reproduce (issue 7) ---
+from . import analysis as analysis
 from . import figures as figures
 from . import fits as fits
 from . import report as report
+from .analysis import Analysis as Analysis
+from .analysis import AnalysisOptions as AnalysisOptions
+from .analysis import analyse as analyse
 from .figures import FIGURES as FIGURES
 from .figures import make_figures as make_figures
-from .fits import Analysis as Analysis
-from .fits import AnalysisOptions as AnalysisOptions
 from .fits import ConfigBootstrap as ConfigBootstrap
 from .fits import Estimate as Estimate
 from .fits import Fit as Fit
 from .fits import FitError as FitError
-from .fits import analyse as analyse
 from .fits import bootstrap_fit as bootstrap_fit
 from .report import comparison as comparison
 from .report import write_report as write_report

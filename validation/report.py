@@ -33,7 +33,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from .fits import Analysis, Estimate
+from .analysis import Analysis
+from .fits import Estimate
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,6 +140,12 @@ PAPER_NUMBERS: tuple[PaperNumber, ...] = (
         0.02,
         kind="upper_bound",
         note="paper: flat within 2 %",
+    ),
+    PaperNumber(
+        "azimuth_dipole",
+        "azimuth: first-harmonic amplitude R = abs(<exp(iφ)>)",
+        0.0,
+        note="flat law: 0 (biased > 0 by ~1/sqrt(N)); Rayleigh test in the notes",
     ),
     PaperNumber(
         "zeta_vertical",
@@ -304,6 +311,12 @@ def markdown(analysis: Analysis, meta: dict[str, Any] | None = None) -> str:
             f"{_fmt(r['n_sigma'], 2)} | {r['status']} | {r['role']} | {_quality(r)} | "
             f"{r['figure']} |"
         )
+    notes = [
+        f"- `{r['key']}`: {r['notes']}" for r in rows if r.get("notes") and r["value"] is not None
+    ]
+    notes += [f"- `{r['key']}` (paper): {r['paper_note']}" for r in rows if r.get("paper_note")]
+    if notes:
+        lines += ["", "## Notes", ""] + notes
     lines += ["", "## Per volume fraction", ""]
     keys = (
         "phi",

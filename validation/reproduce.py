@@ -10,7 +10,7 @@
 2. **analyse** every configuration with `sim.find_bridges`, collecting one table of
    bridges (``bridges.csv``) and one of configurations (``configs.csv``: measured Phi,
    Z, fraction of spheres in bridges, unstable spheres, linear/path disagreements);
-3. **fit** everything with `validation.fits.analyse` (bootstrap over configurations);
+3. **fit** everything with `validation.analysis.analyse` (bootstrap over configurations);
 4. **plot** every figure (`validation.figures`) and **write the table**
    (`validation.report`: results.json / results.md / results.tex).
 
@@ -42,7 +42,7 @@ import numpy as np
 
 from . import figures as _figures
 from . import report as _report
-from .fits import Analysis, AnalysisOptions, analyse
+from .analysis import Analysis, AnalysisOptions, analyse
 
 
 @dataclasses.dataclass(frozen=True)

@@ -57,7 +57,7 @@ def make_catalogue(
     seed=1,
     true=TRUE,
 ):
-    """(bridges, configs) DataFrames with the columns `validation.fits.analyse` reads."""
+    """(bridges, configs) DataFrames with the columns `validation.analysis.analyse` reads."""
     rng = np.random.default_rng(seed)
     sizes_c = np.arange(3, 401)
     pc = sizes_c ** (-true["tau"])

@@ -7,10 +7,12 @@ import pytest
 
 @pytest.fixture(scope="session")
 def synthetic_analysis():
-    """`validation.fits.analyse` on a synthetic catalogue with known laws (see _synthetic)."""
-    from validation import fits
+    """`validation.analysis.analyse` on a synthetic catalogue with known laws (see _synthetic)."""
+    from validation import analysis
 
     from ._synthetic import make_catalogue
 
     bridges, configs = make_catalogue(configs_per_phi=8, seed=3)
-    return fits.analyse(bridges, configs, fits.AnalysisOptions(n_boot=8, seed=2, nonlinear=False))
+    return analysis.analyse(
+        bridges, configs, analysis.AnalysisOptions(n_boot=8, seed=2, nonlinear=False)
+    )

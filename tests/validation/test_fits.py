@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from validation import fits
+from validation import analysis, fits
 
 from ._synthetic import TRUE, make_catalogue, sample_sin_half_gaussian, thvar_stationary
 
@@ -137,6 +137,19 @@ def test_azimuth_flatness(rng):
     assert g.quality.p_value < 1e-6 and g.params["max_rel_dev"] > 0.05
     with pytest.raises(ValueError, match="bin_deg"):
         fits.azimuth_flatness(phi, bin_deg=7)
+    # Rayleigh test: none on the flat sample, a dipole 1 + 0.2 cos(phi - 30 deg) is found
+    # with R = 0.1 (R of the law: half the cosine amplitude) and its direction
+    assert f.extra["rayleigh_p"] > 1e-3
+    x = rng.uniform(0, 2 * np.pi, 100000)
+    x = x[rng.random(x.size) < (1 + 0.2 * np.cos(x - np.radians(30))) / 1.2]
+    h = fits.azimuth_flatness(x, theta=np.full(x.size, 0.3))
+    assert h.extra["rayleigh_p"] < 1e-10
+    _within(h.params["dipole"], 0.1, h.stderr["dipole"])
+    # angular SE ~ 1 / (R sqrt(2N)) = 1.4 deg here: 5 deg is 3.5 SE
+    assert h.extra["mean_direction_deg"] == pytest.approx(30.0, abs=5.0)
+    # vertical axes (Theta = 0) have no azimuth: left out and counted
+    th = np.where(np.arange(phi.size) < 100, 0.0, 0.2)
+    assert fits.azimuth_flatness(phi, theta=th).extra["undefined"] == 100
 
 
 def test_exponential_tail(rng):
@@ -197,8 +210,8 @@ def test_half_gaussian_sin(rng):
 
 def test_analyse_recovers_synthetic_parameters():
     bridges, configs = make_catalogue(configs_per_phi=20, seed=11)
-    opt = fits.AnalysisOptions(n_boot=30, seed=5, nonlinear=False)
-    an = fits.analyse(bridges, configs, opt)
+    opt = analysis.AnalysisOptions(n_boot=30, seed=5, nonlinear=False)
+    an = analysis.analyse(bridges, configs, opt)
     est = an.estimates
     for key in ("p", "p_mle", "nu_lin", "sigma_eq2", "a", "zeta_vertical", "zeta_horizontal"):
         _within(est[key].value, TRUE[key.replace("_mle", "")], est[key].stderr)
@@ -214,7 +227,7 @@ def test_analyse_recovers_synthetic_parameters():
 def test_analyse_reports_missing_columns():
     bridges, configs = make_catalogue(configs_per_phi=2, seed=1)
     with pytest.raises(ValueError, match="theta"):
-        fits.analyse(bridges.drop(columns="theta"), configs)
+        analysis.analyse(bridges.drop(columns="theta"), configs)
 
 
 def test_nonlinear_moments_fit_recovers_the_linear_model(rng):

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from validation import fits, report
+from validation import analysis, fits, report
 
 
 def test_results_json_has_every_key(synthetic_analysis, tmp_path):
@@ -57,13 +57,13 @@ def test_tex_escape():
 def _one_estimate(key, value, se, quality=None, poor=False):
     e = fits.Estimate(key, value, se, "test", quality=quality, poor_fit=poor)
     return dataclasses.replace(
-        fits.Analysis(
+        analysis.Analysis(
             estimates={key: e},
             per_phi={},
             data={},
             common={},
             counts={},
             reference_phi=0.58,
-            options=fits.AnalysisOptions(),
+            options=analysis.AnalysisOptions(),
         )
     )
