@@ -14,7 +14,9 @@ coordination Z (`sim.coordination`). It then
    (`autocorrelation_time`, Sokal's automatic windowing) on a stretch of steady-state
    cycles at least `min_tau_cycles` long and at least `tau_factor` x tau;
 3. **samples** configurations every ``spacing = ceil(spacing_factor * tau)`` cycles
-   (or every `every` cycles when given) until `configs` are stored.
+   (or every `every` cycles when given) until `configs` are stored; at each stored
+   configuration tau is re-estimated on all steady cycles so far and the spacing is
+   raised if the better estimate asks for it (`adaptive_spacing`).
 
 The paper sampled ~100 configurations one every 100 cycles; here the spacing is
 measured, not assumed. With the convention ``tau = 1 + 2 sum_t rho(t)`` (so that the
@@ -47,26 +49,6 @@ MAX_N = 1_000_000
 MAX_CONFIGS = 1_000_000
 MAX_AMPLITUDE = 10.0
 PHI_MAX_PHYSICAL = 0.7405  # close packing (pi / sqrt 18)
-
-#: Chain settings that define what a run computes; on resume they must match.
-_IDENTITY_KEYS = (
-    "n",
-    "lx",
-    "ly",
-    "seed",
-    "every",
-    "warmup",
-    "max_warmup",
-    "window",
-    "z",
-    "spacing_factor",
-    "min_tau_cycles",
-    "tau_factor",
-    "margin_bottom",
-    "margin_top",
-    "contact_tol",
-    "target_phi",
-)
 
 
 class SteadyStateError(RuntimeError):
@@ -405,6 +387,14 @@ def _decide(
         return False, d
     if phase == "sampling":
         if c == d["next_sample"]:
+            if s.get("adaptive_spacing") and s["every"] is None:
+                # tau from every steady cycle so far: the first estimate (from ~50 tau
+                # cycles) has a ~60 % error; the spacing follows a larger tau, never a
+                # smaller one
+                x = series["phi"][d["tau_start"] + 1 : c + 1]
+                tau = float(autocorrelation_time(x))
+                d["tau_phi_running"] = tau
+                d["spacing"] = max(d["spacing"], math.ceil(s["spacing_factor"] * tau))
             d["next_sample"] = c + d["spacing"]
             return True, d
         return False, d
@@ -434,6 +424,7 @@ def run_chain(
     margin_bottom: float | None = None,
     margin_top: float | None = None,
     contact_tol: float | None = None,
+    adaptive_spacing: bool = True,
     resume: bool = False,
     force: bool = False,
     progress: bool = True,
@@ -467,6 +458,10 @@ def run_chain(
     On resume, every setting left ``None`` is taken from the file; one given must equal
     the stored value (`ValueError` naming it), except `configs` and `max_warmup`, which
     may be raised.
+    - `adaptive_spacing`: at every stored configuration tau is re-estimated on all steady
+      cycles so far and the spacing raised to ``ceil(spacing_factor * tau)`` if that is
+      larger (never lowered): the first estimate, from ~`tau_factor` x tau cycles, has a
+      relative error of ~sqrt(20 / tau_factor) (Madras-Sokal with M = 5 tau).
     - `margin_bottom`, `margin_top`, `contact_tol`: bulk slab and contact tolerance of
       the per-cycle Phi and Z (defaults of `sim.observables`; contact tolerance of the
       params when they have one).
@@ -605,6 +600,7 @@ def run_chain(
         "contact_tol": float(_default_contact_tol(p) if contact_tol is None else contact_tol),
         "target_phi": phi,
         "calibration": calib_dict,
+        "adaptive_spacing": bool(adaptive_spacing),
     }
     _log(progress, f"{out}: depositing n = {n} spheres in a {lx} x {ly} cell (seed {seed})")
     t0 = time.perf_counter()
@@ -774,4 +770,9 @@ def summarize_run(path: str | os.PathLike[str]) -> dict[str, Any]:
     if len(run):
         out["phi_configs_mean"] = float(run.phi.mean())
         out["Z_configs_mean"] = float(run.Z.mean())
+    if len(run) >= 4:
+        # decorrelation check: lag-1 correlation of Phi over stored configurations
+        # (about N(0, 1/configs) for independent ones)
+        out["phi_configs_lag1"] = float(np.corrcoef(run.phi[:-1], run.phi[1:])[0, 1])
+    out["tau_phi_running"] = run.commit.get("tau_phi_running")
     return out

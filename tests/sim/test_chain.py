@@ -207,7 +207,7 @@ def test_detected_warmup_and_measured_spacing(tmp_path):
     decisions must be what the public helpers give on the stored series."""
     out = run_chain(
         tmp_path / "r.h5",
-        configs=2,
+        configs=4,
         seed=3,
         window=5,
         min_tau_cycles=12,
@@ -225,10 +225,19 @@ def test_detected_warmup_and_measured_spacing(tmp_path):
         tau = autocorrelation_time(x)
         if x.size >= max(12, 3.0 * tau):
             break
-    assert run.tau_phi == pytest.approx(tau, rel=0, abs=0)
-    assert run.spacing == max(1, math.ceil(2 * tau))
-    assert np.all(np.diff(run.cycles) == run.spacing)
-    assert run.cycles[0] == stop - 1 + run.spacing
+    assert run.tau_phi == tau
+    spacing = max(1, math.ceil(2 * tau))
+    assert run.cycles[0] == stop - 1 + spacing
+    # adaptive spacing: at each stored configuration, tau from all steady cycles so far
+    # may raise (never lower) the spacing to the next one
+    for k in range(len(run) - 1):
+        c = run.cycles[k]
+        tau_k = autocorrelation_time(ser["phi"][w + 1 : c + 1])
+        spacing = max(spacing, math.ceil(2 * tau_k))
+        assert run.cycles[k + 1] - c == spacing
+    assert run.spacing == max(
+        spacing, math.ceil(2 * autocorrelation_time(ser["phi"][w + 1 : run.cycles[-1] + 1]))
+    )
 
 
 @needs_sim
