@@ -7,6 +7,7 @@ from .packing import FLOOR as FLOOR
 from .packing import NO_SUPPORT as NO_SUPPORT
 from .packing import Packing as Packing
 
+# isort: split
 # --- simulator core: deposit, restructure, invariants (issue 4) ---
 from . import observables as observables
 from .deposit import deposit as deposit
@@ -25,6 +26,7 @@ from .restructure import CycleInfo as CycleInfo
 from .restructure import RestructureParams as RestructureParams
 from .restructure import restructure as restructure
 
+# isort: split
 # --- chains, store, ensembles, export (issue 5) ---
 from .calibrate import CalibrationTable as CalibrationTable
 from .calibrate import amplitude_for_phi as amplitude_for_phi
@@ -43,6 +45,7 @@ from .store import Run as Run
 from .store import RunFileError as RunFileError
 from .store import load_run as load_run
 
+# isort: split
 # --- bridges, geometry, readers for other codes (issue 6) ---
 from .bridges import BridgeCatalogue as BridgeCatalogue
 from .bridges import find_bridges as find_bridges

@@ -138,7 +138,7 @@ class CalibrationTable:
 
 
 def _phi_knobs(params: Mapping[str, Any]) -> str:
-    mc = [k for k in params if "mc" in k.lower() or "temp" in k.lower() or "sweep" in k.lower()]
+    mc = [k for k in params if "temperature" in k.lower() or "sweeps" in k.lower()]
     return ", ".join(mc) if mc else "the Monte Carlo compression parameters"
 
 
@@ -165,10 +165,10 @@ def amplitude_for_phi(target: float, table: CalibrationTable) -> float:
         raise ValueError(
             f"phi (target volume fraction) = {target} is outside the calibrated range "
             f"[{lo:.4f}, {hi:.4f}] (amplitudes {a.min():g} to {a.max():g}, n = {table.n}). "
-            "Phi falls as the shaking amplitude A rises; lower A raises it only down to the "
-            "smallest calibrated A, beyond which deeper Monte Carlo compression ("
-            f"{_phi_knobs(table.params)}: lower temperature, more sweeps) raises Phi; "
-            "calibrate a wider amplitude range or other parameters"
+            "Phi falls as the shaking amplitude A rises. Higher Phi: a smaller A than "
+            "calibrated, or deeper Monte Carlo compression ("
+            f"{_phi_knobs(table.params)}: lower temperature, more sweeps); lower Phi: a "
+            "larger A. Calibrate a wider amplitude range, or with other parameters (--param)"
         )
     dp = np.diff(p)
     if not (np.all(dp < 0) or np.all(dp > 0)):

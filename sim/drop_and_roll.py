@@ -4,25 +4,40 @@ restructuring cycle) and the sequential deposit (ALGORITHMS.md sections 1 and 5)
 A *turn* of sphere ``i`` looks at its contacts (gap ``<= contact_tol``, the floor
 ``z = 1/2`` included), picks the motion by projecting gravity on the cone allowed by
 those contacts (`sim.geometry.cone_select`: fall / roll on one / roll on two / stable)
-and moves along that path by at most ``step`` (arc length), stopping exactly at the
-first event: first contact with another sphere or the floor (closed-form entering
-root), the rolling contact's normal turning horizontal (leave the sphere and fall), or
-a contact force of the two-sphere roll reaching zero (roll on the other one). The
-distances to the supports are those at the start of the turn (``>= 1``, never snapped).
+and moves along that path by at most ``step`` (arc
+length), stopping exactly at the first event: first contact with another sphere or the
+floor (closed-form entering root), the rolling contact's normal turning horizontal
+(leave the sphere and fall), or a contact force of the two-sphere roll reaching zero
+(roll on the other one). The distances to the supports are those at the start of the
+turn (``>= 1``, never snapped).
+
+**Which triplet is recorded** when four or more contacts leave several force-balanced
+triplets (the forces are then indeterminate; the paper is silent): the history one,
+the two spheres the sphere was rolling on plus the sphere that stopped it, when that
+triplet holds the weight; otherwise the triplet whose smallest contact force is largest
+(`sim.geometry.cone_select`). Neither depends on the order of the contacts: taking the
+first valid triplet in the contact list (whose order follows the cell scan, -x before
++x, then -y before +y) biased the supports towards -x, -y and gave bridge axes a
+preferred azimuth (tests/sim/test_isotropy.py). The history rule leaves ~1.3 % of the
+contacts outside every triplet (the max-min-force rule alone ~4 %).
 
 Degeneracies (a sphere exactly on top of another, a two-sphere circle with horizontal
 tangent, a two-contact equilibrium) are resolved by a horizontal nudge of ``1e-7`` in a
 random direction (counted). A roll on two whose contact force is already zero at the
-start (round-off left it just above the threshold) becomes a roll on the other support. A guard checks every move for new overlaps beyond
-``1e-10`` and, if one occurs (round-off near tangencies), bisects the move back to the
-last overlap-free point (counted).
+start (round-off left it just above the threshold) becomes a roll on the other
+support. A guard checks every move for new overlaps beyond ``1e-10`` and, if one occurs
+(round-off near tangencies), bisects the move back to the last overlap-free point
+(counted).
 
-Counters (``counters`` array): 0 guard bisections, 1 nudges, 2 stalled turns (zero-length
-moves, each followed by a nudge), 3 spheres stabilised by the triangle rule but not by force balance, 4 stable
-spheres whose recorded triplet failed the final check (made unstable), 5 neighbour
-buffer overflows, 6 turns taken.
+Counters (``counters`` array): 0 guard bisections, 1 nudges, 2 stalled turns
+(zero-length moves, each followed by a nudge), 3 spheres stabilised by the triangle rule
+but not by force balance, 4 stable spheres whose recorded triplet failed the final check
+(made unstable), 5 neighbour buffer overflows, 6 turns taken.
 """
 
+# numba's on-disk cache (cache=True) is keyed on this file only: after changing a kernel
+# of sim.geometry or sim.cells that these call, change this file too (or delete
+# sim/__pycache__), or the cached kernels keep the old code.
 # numba kernels draw from numba's own generator (legacy np.random API inside @njit), seeded
 # explicitly from a numpy SeedSequence per stage:
 # ruff: noqa: NPY002
@@ -161,6 +176,30 @@ def sphere_turn(
         cnrm[m, 2] = 1.0
         m += 1
     size, val = cone_select(cnrm, m, LAM_MIN, sidx, slam, vel)
+    if size == 3 and m > 3 and hit >= 0:
+        # several contacts hold the weight: keep the history triplet (the rolling pair
+        # and the sphere that stopped the roll) when it is force-balanced
+        pa = last_pair[i, 0]
+        pb = last_pair[i, 1]
+        ka = -1
+        kb = -1
+        kc = -1
+        for k in range(m):
+            ca = cidx[k]
+            if ca < 0:
+                continue
+            if ids[ca] == pa:
+                ka = k
+            elif ids[ca] == pb:
+                kb = k
+            elif ids[ca] == hit:
+                kc = k
+        if ka >= 0 and kb >= 0 and kc >= 0:
+            okf, l1, l2, l3 = forces3(cnrm[ka], cnrm[kb], cnrm[kc])
+            if okf and l1 > LAM_MIN and l2 > LAM_MIN and l3 > LAM_MIN:
+                sidx[0] = ka
+                sidx[1] = kb
+                sidx[2] = kc
     has_floor = False
     for k in range(size):
         if cidx[sidx[k]] < 0:

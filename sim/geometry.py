@@ -17,7 +17,12 @@ decomposition ``v = g + sum_k lambda_k n_k`` with ``lambda >= 0`` minimising
 weight. The optimal support has at most three contacts, so it is found by enumerating
 the contact subsets of size 0 to 3 whose least-squares forces are all positive and
 taking the one with the smallest ``|v|^2``: size 0 = fall, 1 = roll on one, 2 = roll on
-two, 3 (``v = 0``) = stable under force balance.
+two, 3 (``v = 0``) = stable under force balance. When several triplets of four or more
+contacts hold the weight (the forces are then indeterminate) `cone_select` returns
+the triplet whose smallest force is largest (a choice: the paper is silent; it must
+not depend on the order of the contacts, which follows the cell scan and would bias
+the supports towards -x, -y); `sim.drop_and_roll` first prefers the history triplet
+(the rolling pair plus the sphere that stopped it) when it holds the weight.
 
 **Stability criteria.** ``"cone"``: the weight is held by non-negative normal forces of
 three contacts (or the floor alone). ``"triangle"`` (the paper's rule): in addition, a
@@ -86,9 +91,14 @@ def cone_select(nrm, m, lam_min, out_idx, out_lam, out_v):
 
     Enumerates contact subsets of size 0..3, keeps those whose least-squares contact
     forces are all ``> lam_min``, and returns the size of the one with the smallest
-    ``|v|^2`` (ties keep the smaller subset). Writes the subset's contact indices in
-    ``out_idx``, its forces in ``out_lam`` and the velocity ``v`` in ``out_v``; returns
-    ``(size, |v|^2)``.
+    ``|v|^2`` (ties keep the smaller subset). Among several force-balanced triplets
+    (``v = 0``, four or more contacts: the forces are then indeterminate) it keeps the
+    one whose smallest force is largest -- the most robust support, and a choice that
+    depends on the contacts only, not on their order, so that it commutes with
+    rotations about z (an order-dependent choice breaks the x-y isotropy, see
+    tests/sim/test_isotropy.py; exact ties keep the first triplet found). Writes the
+    subset's contact indices in ``out_idx``, its forces in ``out_lam`` and the velocity
+    ``v`` in ``out_v``; returns ``(size, |v|^2)``.
     """
     best = 1.0
     size = 0
@@ -127,8 +137,13 @@ def cone_select(nrm, m, lam_min, out_idx, out_lam, out_v):
                     out_idx[2] = -1
                     out_lam[0] = la
                     out_lam[1] = lb
-    # size 3: N lambda = z (Cramer)
+    # size 3: N lambda = z (Cramer). With four or more contacts several triplets may
+    # hold the weight: keep the one whose smallest force is largest. (Keeping the first
+    # one found made the choice depend on the order of the contacts, which follows the
+    # cell scan (-x before +x, then -y before +y), and biased every recorded support
+    # towards -x, -y: bridge axes then had a preferred azimuth.)
     if best > 0.0:
+        best_min = 0.0
         for a in range(m):
             for b in range(a + 1, m):
                 for c in range(b + 1, m):
@@ -146,7 +161,9 @@ def cone_select(nrm, m, lam_min, out_idx, out_lam, out_v):
                     la = (bx * cy - by * cx) / det
                     lb = -(ax * cy - ay * cx) / det
                     lc = (ax * by - ay * bx) / det
-                    if la > lam_min and lb > lam_min and lc > lam_min:
+                    lmin = min(la, min(lb, lc))
+                    if lmin > lam_min and lmin > best_min:
+                        best_min = lmin
                         best = 0.0
                         size = 3
                         out_idx[0] = a
@@ -155,11 +172,6 @@ def cone_select(nrm, m, lam_min, out_idx, out_lam, out_v):
                         out_lam[0] = la
                         out_lam[1] = lb
                         out_lam[2] = lc
-                        break
-                if size == 3:
-                    break
-            if size == 3:
-                break
     out_v[0] = 0.0
     out_v[1] = 0.0
     out_v[2] = -1.0

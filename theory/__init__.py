@@ -3,6 +3,7 @@
 Public API (explicit re-exports only; see each module for the equation it implements).
 """
 
+# isort: split
 # --- closed forms, symbolic derivations, exact moments (issue 2) ---
 from .closed_forms import alpha_from_p as alpha_from_p
 from .closed_forms import length_density as length_density
@@ -25,6 +26,7 @@ from .symbolic import check_derivations as check_derivations
 from .symbolic import derivations as derivations
 from .symbolic import printed_forms as printed_forms
 
+# isort: split
 # --- SDE integration and predicted distributions (issue 3) ---
 from .distributions import SinHalfGaussianFit as SinHalfGaussianFit
 from .distributions import ThetaDistribution as ThetaDistribution

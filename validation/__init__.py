@@ -3,6 +3,7 @@
 Public API (explicit re-exports only).
 """
 
+# isort: split
 # --- estimators, figures, report, reproduce (issue 7) ---
 from . import analysis as analysis
 from . import figures as figures

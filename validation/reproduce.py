@@ -91,6 +91,10 @@ class Preset:
 # (Phi falls with A, as in the feasibility study); linear interpolation gives these.
 # Use a calibration table (`bridgestat calibrate`) for precise targets.
 _PHIS = (PhiSpec(0.56, 0.18), PhiSpec(0.58, 0.10))
+# At N = 2200 (`bridgestat calibrate --n 2200`, 100 cycles per amplitude, steady-state means):
+# Phi(A) = 0.5920 (0.05), 0.5769 (0.10), 0.5624 (0.15), 0.5501 (0.20), 0.5333 (0.30), +-0.0004;
+# interpolation gives A = 0.160 for Phi = 0.56 and A = 0.090 for Phi = 0.58.
+_PHIS_2200 = (PhiSpec(0.56, 0.160), PhiSpec(0.58, 0.090))
 
 PRESETS: dict[str, Preset] = {
     "smoke": Preset(
@@ -122,8 +126,9 @@ PRESETS: dict[str, Preset] = {
         name="paper",
         n=2200,
         configs=100,
-        phis=_PHIS,
-        every=20,
+        phis=_PHIS_2200,
+        # tau_Phi measured 3.5 cycles at Phi = 0.56 and 13.5 at 0.58 (N = 2200): 30 > 2 tau
+        every=30,
         n_boot=200,
         reduced=False,
         description="the paper's data set: N = 2200, 100 decorrelated configurations at "

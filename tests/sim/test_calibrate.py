@@ -104,7 +104,7 @@ def test_phi_falls_with_the_amplitude(tmp_path, capsys):
             "--amplitudes",
             "0.1,0.5",
             "--cycles",
-            "40",
+            "80",
             "--window",
             "5",
             "--out",

@@ -242,17 +242,68 @@ def test_detected_warmup_and_measured_spacing(tmp_path):
 
 @needs_sim
 def test_failed_warmup_is_kept_and_continues_with_a_larger_budget(tmp_path):
-    kw = {"configs": 2, "seed": 5, "every": 1, "window": 5, "progress": False, **TINY}
+    # window 10: no detection is possible before 2 x 10 + 5 values, i.e. cycle 24, so a
+    # budget of 20 cycles must fail whatever the simulator does
+    kw = {"configs": 2, "seed": 5, "every": 1, "window": 10, "progress": False, **TINY}
     out = tmp_path / "r.h5"
-    with pytest.raises(sim.SteadyStateError, match="max_warmup = 10"):
-        run_chain(out, max_warmup=10, **kw)
+    with pytest.raises(sim.SteadyStateError, match="max_warmup = 20"):
+        run_chain(out, max_warmup=20, **kw)
     assert sim.load_run(out).phase == "failed"
     with pytest.raises(sim.SteadyStateError):
         run_chain(out, resume=True, progress=False)  # same budget: same verdict
     with pytest.raises(ValueError, match="only be raised"):
-        run_chain(out, resume=True, max_warmup=5, progress=False)
+        run_chain(out, resume=True, max_warmup=15, progress=False)
     run_chain(out, resume=True, max_warmup=200, progress=False)
     ref = run_chain(tmp_path / "ref.h5", max_warmup=200, **kw)
     a, b = sim.load_run(out), sim.load_run(ref)
-    assert a.warmup_cycles == b.warmup_cycles > 10
+    assert a.warmup_cycles == b.warmup_cycles > 20
     assert len(a) == len(b) == 2 and all(x.equals(y) for x, y in zip(a, b, strict=True))
+
+
+class _Killed(BaseException):
+    pass
+
+
+@needs_sim
+@pytest.mark.parametrize("phase", ["warmup", "tau"])
+def test_interrupted_detection_phases_resume_identically(tmp_path, monkeypatch, phase):
+    """Interrupt a chain (an exception out of a cycle, as a kill would leave it)
+    while it is still detecting its steady state or measuring tau; the resumed chain
+    must take the same decisions and store the same configurations."""
+    kw = {
+        "configs": 3,
+        "seed": 8,
+        "window": 5,
+        "min_tau_cycles": 12,
+        "tau_factor": 3.0,
+        "progress": False,
+        **TINY,
+    }
+    ref = sim.load_run(run_chain(tmp_path / "ref.h5", **kw))
+    # the detected warm-up is >= 10 cycles (2 windows + confirmations), the tau
+    # measurement >= 12 cycles (min_tau_cycles)
+    kill_at = ref.warmup_cycles - 2 if phase == "warmup" else ref.warmup_cycles + 3
+    assert 0 < kill_at < ref.cycles[0]
+    import sim.chain as chain
+
+    real = chain._cycle
+
+    def dying(packing, params, seed, k):
+        if k == kill_at:
+            raise _Killed
+        return real(packing, params, seed, k)
+
+    out = tmp_path / "part.h5"
+    monkeypatch.setattr(chain, "_cycle", dying)
+    with pytest.raises(_Killed):
+        run_chain(out, **kw)
+    assert sim.load_run(out).commit["state_cycle"] == kill_at - 1
+    monkeypatch.setattr(chain, "_cycle", real)
+    got = sim.load_run(run_chain(out, resume=True, progress=False))
+    assert (got.warmup_cycles, got.tau_phi, got.spacing) == (
+        ref.warmup_cycles,
+        ref.tau_phi,
+        ref.spacing,
+    )
+    np.testing.assert_array_equal(got.cycles, ref.cycles)
+    assert all(a.equals(b) for a, b in zip(got, ref, strict=True))

@@ -133,18 +133,20 @@ def test_roll_on_two_keeps_distances(sep, tilt, phi, elev, step):
     d0 = (w.dist(0), w.dist(1))
     moved_on_two = 0
     for _ in range(4):
-        # the cone rule picks the motion; only test steps that roll on both supports
+        # the cone rule picks the motion; only test steps that start with both contact
+        # forces clearly positive (then the move rolls on both supports; near a zero
+        # force the engine may roll on one, which changes the other distance at second
+        # order, ~1e-10)
         before = w.pos[-1].copy()
+        nrm = np.stack([(before - j) / w.dist(0), (before - k) / w.dist(1)], axis=1)
+        lam_now = np.linalg.lstsq(nrm, np.array([0.0, 0.0, 1.0]), rcond=None)[0]
         status = w.turn()
-        if status != dr.ST_MOVED:
+        if status != dr.ST_MOVED or not np.all(lam_now > 1e-6):
             break
-        if abs(w.dist(0) - d0[0]) < 1e-9 and abs(w.dist(1) - d0[1]) < 1e-9:
-            assert abs(w.dist(0) - d0[0]) < 1e-12
-            assert abs(w.dist(1) - d0[1]) < 1e-12
-            assert w.pos[-1, 2] < before[2]
-            moved_on_two += 1
-        else:
-            break
+        assert abs(w.dist(0) - d0[0]) < 1e-12
+        assert abs(w.dist(1) - d0[1]) < 1e-12
+        assert w.pos[-1, 2] < before[2]
+        moved_on_two += 1
     # with both supports below the centre and elevation >= 0.3 rad the first step rolls
     # on both (both contact forces positive)
     lam = np.linalg.lstsq(

@@ -114,6 +114,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--min-tau-cycles", type=int, help="steady cycles to measure tau on, at least (100)"
     )
     parser.add_argument("--window", type=int, help="steady-state test window in cycles (20)")
+    parser.add_argument(
+        "--spacing-factor",
+        type=float,
+        help="store every ceil(F tau_Phi) cycles (F = 2); larger F: less correlated samples",
+    )
     add_params_arguments(parser)
     parser.add_argument("--calibration", help="calibration table (JSON) for --phi")
     parser.add_argument(
@@ -202,7 +207,7 @@ def _run(args: argparse.Namespace) -> int:
             for key in ("lx", "ly", "every", "warmup"):
                 if getattr(args, key) is not None:
                     sweep[key] = getattr(args, key)
-            for key in ("max_warmup", "window", "min_tau_cycles"):
+            for key in ("max_warmup", "window", "min_tau_cycles", "spacing_factor"):
                 if getattr(args, key) is not None:
                     sweep[key] = getattr(args, key)
             if params is not None:
@@ -286,6 +291,7 @@ def _run(args: argparse.Namespace) -> int:
         max_warmup=args.max_warmup,
         window=args.window,
         min_tau_cycles=args.min_tau_cycles,
+        spacing_factor=args.spacing_factor,
         resume=args.resume,
         force=args.force,
         progress=progress,
