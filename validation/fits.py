@@ -441,6 +441,26 @@ def fit_geometric_mle(n: Any, *, n_min: int = 2, n_max: int | None = None) -> Fi
     )
 
 
+def _log_frequencies(
+    n: Any, name: str, n_min: int, n_max: int | None, min_count: int, weighted: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sizes in ``[n_min, n_max]`` with ``count >= min_count``, log f_n = log(count_n / total)
+    and its Poisson error 1/sqrt(count_n) (ones when not ``weighted``): the points of the
+    paper's least-squares fits (figflin, figfall)."""
+    n = _as_int_sizes(n)
+    if n.size == 0:
+        raise FitError(f"{name}: no bridges")
+    sizes, counts = size_histogram(n, 1)
+    sel = (sizes >= n_min) & (counts >= max(min_count, 1))
+    if n_max is not None:
+        sel &= sizes <= n_max
+    if sel.sum() < 3:
+        raise FitError(f"{name}: {int(sel.sum())} populated sizes in range (need 3)")
+    y = np.log(counts[sel] / n.size)
+    sy = 1.0 / np.sqrt(counts[sel]) if weighted else np.ones_like(y)
+    return sizes[sel], y, sy
+
+
 def fit_geometric_lsq(
     n: Any, *, n_min: int = 2, n_max: int | None = 12, min_count: int = 1, weighted: bool = True
 ) -> Fit:
@@ -452,19 +472,8 @@ def fit_geometric_lsq(
     (the paper does not say; unweighted gives its plain least squares, with the
     residual scatter as error). Quality: chi^2 of the weighted fit.
     """
-    n = _as_int_sizes(n)
-    if n.size == 0:
-        raise FitError("fit_geometric_lsq: no bridges")
-    sizes, counts = size_histogram(n, 1)
-    sel = (sizes >= n_min) & (counts >= max(min_count, 1))
-    if n_max is not None:
-        sel &= sizes <= n_max
-    if sel.sum() < 3:
-        raise FitError(f"fit_geometric_lsq: {int(sel.sum())} populated sizes in range (need 3)")
-    x = sizes[sel].astype(np.float64)
-    f = counts[sel] / n.size
-    y = np.log(f)
-    sy = 1.0 / np.sqrt(counts[sel]) if weighted else np.ones_like(y)
+    sizes, y, sy = _log_frequencies(n, "fit_geometric_lsq", n_min, n_max, min_count, weighted)
+    x = sizes.astype(np.float64)
     coef, cov = _weighted_line(x, y, sy)
     resid = (y - coef[0] - coef[1] * x) / sy
     q = _lsq_quality(resid, 2)
@@ -477,12 +486,12 @@ def fit_geometric_lsq(
         params={"p": p, "alpha": -coef[1]},
         stderr={"p": p * se_slope, "alpha": se_slope},
         quality=q,
-        n_used=int(sel.sum()),
+        n_used=int(sizes.size),
         method=(
             f"least squares of log f_n on n, n in [{n_min}, {n_max}], count >= {min_count}, "
             + ("Poisson weights" if weighted else "unweighted")
         ),
-        extra={"sizes": x, "f": f, "intercept": coef[0], "slope": coef[1]},
+        extra={"sizes": x, "f": np.exp(y), "intercept": coef[0], "slope": coef[1]},
     )
 
 
@@ -562,19 +571,8 @@ def fit_power_lsq(
     ``weighted``. Empty sizes are dropped, which biases the slope at large n where
     counts are O(1): use `fit_power_mle` for the unbiased estimate.
     """
-    n = _as_int_sizes(n)
-    if n.size == 0:
-        raise FitError("fit_power_lsq: no bridges")
-    sizes, counts = size_histogram(n, 1)
-    sel = (sizes >= n_min) & (counts >= max(min_count, 1))
-    if n_max is not None:
-        sel &= sizes <= n_max
-    if sel.sum() < 3:
-        raise FitError(f"fit_power_lsq: {int(sel.sum())} populated sizes in range (need 3)")
-    x = np.log(sizes[sel].astype(np.float64))
-    f = counts[sel] / n.size
-    y = np.log(f)
-    sy = 1.0 / np.sqrt(counts[sel]) if weighted else np.ones_like(y)
+    sizes, y, sy = _log_frequencies(n, "fit_power_lsq", n_min, n_max, min_count, weighted)
+    x = np.log(sizes.astype(np.float64))
     coef, cov = _weighted_line(x, y, sy)
     resid = (y - coef[0] - coef[1] * x) / sy
     q = _lsq_quality(resid, 2)
@@ -585,12 +583,12 @@ def fit_power_lsq(
         params={"tau": -coef[1]},
         stderr={"tau": math.sqrt(cov[1, 1])},
         quality=q,
-        n_used=int(sel.sum()),
+        n_used=int(sizes.size),
         method=(
             f"log-log least squares of f_n, n in [{n_min}, {n_max}], count >= {min_count}, "
             + ("Poisson weights" if weighted else "unweighted")
         ),
-        extra={"sizes": sizes[sel], "f": f, "intercept": coef[0], "slope": coef[1]},
+        extra={"sizes": sizes, "f": np.exp(y), "intercept": coef[0], "slope": coef[1]},
     )
 
 
