@@ -130,6 +130,16 @@ def wrap(pos, i, gf):
     pos[i, 1] = y
 
 
+@njit(cache=True, inline="always")
+def fold(d, half, length):
+    """Minimum image of a periodic coordinate difference ``d`` (``|d| < 1.5 length``)."""
+    if d > half:
+        return d - length
+    if d < -half:
+        return d + length
+    return d
+
+
 @njit(cache=True)
 def gather(i, x0, x1, x2, pos, gi, gf, head, nxt, rmax, ids, dvec):
     """Neighbours j != i with centre within ``rmax`` of the point ``(x0, x1, x2)``.
@@ -169,16 +179,8 @@ def gather(i, x0, x1, x2, pos, gi, gf, head, nxt, rmax, ids, dvec):
                 j = head[(ix * ny + iy) * nz + iz]
                 while j >= 0:
                     if j != i:
-                        dx = x0 - pos[j, 0]
-                        if dx > hx:
-                            dx -= lx
-                        elif dx < -hx:
-                            dx += lx
-                        dy = x1 - pos[j, 1]
-                        if dy > hy:
-                            dy -= ly
-                        elif dy < -hy:
-                            dy += ly
+                        dx = fold(x0 - pos[j, 0], hx, lx)
+                        dy = fold(x1 - pos[j, 1], hy, ly)
                         dz = x2 - pos[j, 2]
                         d2 = dx * dx + dy * dy + dz * dz
                         if d2 <= r2:
@@ -224,16 +226,8 @@ def overlaps_any(i, x0, x1, x2, pos, gi, gf, head, nxt, sigma2):
                 j = head[(ix * ny + iy) * nz + iz]
                 while j >= 0:
                     if j != i:
-                        dx = x0 - pos[j, 0]
-                        if dx > hx:
-                            dx -= lx
-                        elif dx < -hx:
-                            dx += lx
-                        dy = x1 - pos[j, 1]
-                        if dy > hy:
-                            dy -= ly
-                        elif dy < -hy:
-                            dy += ly
+                        dx = fold(x0 - pos[j, 0], hx, lx)
+                        dy = fold(x1 - pos[j, 1], hy, ly)
                         dz = x2 - pos[j, 2]
                         if dx * dx + dy * dy + dz * dz < sigma2:
                             return True

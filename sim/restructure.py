@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 
 from . import drop_and_roll as dr
-from .cells import build_cells, cell_update, gather, make_grid, overlaps_any
+from .cells import build_cells, cell_update, fold, gather, make_grid, overlaps_any
 from .invariants import check_packing
 from .packing import NO_SUPPORT, Packing
 
@@ -310,16 +310,8 @@ def _mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, sk
                 x = 0.0
             if y >= ly:
                 y = 0.0
-            ex = x - ref[i, 0]
-            ey = y - ref[i, 1]
-            if ex > hx:
-                ex -= lx
-            elif ex < -hx:
-                ex += lx
-            if ey > hy:
-                ey -= ly
-            elif ey < -hy:
-                ey += ly
+            ex = fold(x - ref[i, 0], hx, lx)
+            ey = fold(y - ref[i, 1], hy, ly)
             ez = z - ref[i, 2]
             if ex * ex + ey * ey + ez * ez > half2:
                 if not _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, 1.0 + skin):
@@ -328,16 +320,8 @@ def _mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, sk
             hit = False
             for b in range(nbc[i]):
                 j = nbl[i, b]
-                qx = x - pos[j, 0]
-                if qx > hx:
-                    qx -= lx
-                elif qx < -hx:
-                    qx += lx
-                qy = y - pos[j, 1]
-                if qy > hy:
-                    qy -= ly
-                elif qy < -hy:
-                    qy += ly
+                qx = fold(x - pos[j, 0], hx, lx)
+                qy = fold(y - pos[j, 1], hy, ly)
                 qz = z - pos[j, 2]
                 if qx * qx + qy * qy + qz * qz < 1.0:
                     hit = True
