@@ -158,6 +158,40 @@ def _try(
         return {k: Estimate.missing(k, str(exc)) for k in keys}, None, None
 
 
+def _power_law_fits(
+    bridges: Mapping[str, np.ndarray],
+    boot: ConfigBootstrap | None,
+    failures: list[str],
+    opt: Any,
+    fits: dict[str, Any],
+    suffix: str,
+) -> dict[str, Estimate]:
+    """`fpower` (figfall): tau by the paper's log-log least squares and by discrete MLE,
+    bootstrapped over configurations; the fits go into ``fits['fall_lsq' / 'fall_mle']``."""
+    est: dict[str, Estimate] = {}
+    e, fits["fall_lsq"], _ = _try(
+        "tau_lsq" + suffix,
+        lambda t: fit_power_lsq(
+            t["n"], n_min=opt.power_n_min, n_max=opt.power_n_max, min_count=opt.lsq_min_count
+        ),
+        bridges,
+        boot,
+        failures,
+        names={"tau": "tau"},
+    )
+    est.update(e)
+    e, fits["fall_mle"], _ = _try(
+        "tau_mle" + suffix,
+        lambda t: fit_power_mle(t["n"], n_min=opt.power_n_min, n_max=opt.power_n_max),
+        bridges,
+        boot,
+        failures,
+        names={"tau": "tau_mle"},
+    )
+    est.update(e)
+    return est
+
+
 def analyse(
     bridges: Any,
     configs: Any,
@@ -243,28 +277,7 @@ def analyse(
         d["flin_mle"] = f
         d["flin_hist"] = size_histogram(lin["n"], 1)
         # fpower [figfall]
-        e, f, _ = _try(
-            "tau_lsq",
-            lambda t: fit_power_lsq(
-                t["n"], n_min=opt.power_n_min, n_max=opt.power_n_max, min_count=opt.lsq_min_count
-            ),
-            bb,
-            boot,
-            failures,
-            names={"tau": "tau"},
-        )
-        est.update(e)
-        d["fall_lsq"] = f
-        e, f, _ = _try(
-            "tau_mle",
-            lambda t: fit_power_mle(t["n"], n_min=opt.power_n_min, n_max=opt.power_n_max),
-            bb,
-            boot,
-            failures,
-            names={"tau": "tau_mle"},
-        )
-        est.update(e)
-        d["fall_mle"] = f
+        est.update(_power_law_fits(bb, boot, failures, opt, d, ""))
         d["fall_hist"] = size_histogram(bb["n"], 1)
         # nudef [figrlin, figrall]
         e, f, _ = _try(
@@ -464,28 +477,7 @@ def analyse(
         if k in refd:
             head[k] = refd[k]
     common: dict[str, Any] = {}
-    e, f, _ = _try(
-        "tau_lsq_pooled",
-        lambda t: fit_power_lsq(
-            t["n"], n_min=opt.power_n_min, n_max=opt.power_n_max, min_count=opt.lsq_min_count
-        ),
-        B,
-        boot,
-        failures,
-        names={"tau": "tau"},
-    )
-    head.update(e)
-    common["fall_lsq"] = f
-    e, f, _ = _try(
-        "tau_mle_pooled",
-        lambda t: fit_power_mle(t["n"], n_min=opt.power_n_min, n_max=opt.power_n_max),
-        B,
-        boot,
-        failures,
-        names={"tau": "tau_mle"},
-    )
-    head.update(e)
-    common["fall_mle"] = f
+    head.update(_power_law_fits(B, boot, failures, opt, common, "_pooled"))
     e, _, _ = _try("Z", lambda t: fit_mean(t["Z"], name="Z"), C, boot, failures)
     head.update(e)
     fr = [per_phi[x].get("fraction_in_bridges") for x in phis]
