@@ -1,4 +1,4 @@
-"""Benchmark of the bridge analysis (issue 6, section 5: one 2200-sphere configuration
+"""Benchmark of the bridge analysis (one 2200-sphere configuration
 in under 50 ms after warm-up).
 
 Builds a restructured simulator packing of 2200 mobile spheres (deposit + a few

@@ -34,8 +34,8 @@ import numpy as np
 
 def seconds_per_cycle(n: int, amplitude: float, cycles: int, seed: int = 1) -> dict:
     import sim
-    from sim.chain import default_cell
-    from sim.store import cycle_seed, deposit_seed
+    from sim.chains.chain import default_cell
+    from sim.chains.store import cycle_seed, deposit_seed
 
     lx, ly = default_cell(n)
     p0 = sim.deposit(n, lx=lx, ly=ly, seed=deposit_seed(seed))
@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         chains = from_runs(args.from_runs)
     elif args.tau_cycles:
         import sim
-        from sim.chain import autocorrelation_time, detect_steady_state
+        from sim.chains.chain import autocorrelation_time, detect_steady_state
 
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "tau.h5"

@@ -1,4 +1,4 @@
-"""Benchmark of one restructuring cycle (issue 4, section 6).
+"""Benchmark of one restructuring cycle: seconds per stage, ratio to a numpy baseline.
 
 Seconds per cycle at N = 500, 2200, 10000 mobile spheres (cell side scaled so the
 deposit height stays ~20 d, as a chain at fixed geometry would), the split between

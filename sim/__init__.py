@@ -1,6 +1,17 @@
 """bridgestat.sim: the restructuring simulator, bridges, chains and file formats.
 
-Public API (explicit re-exports only).
+The package is organised in rooms, each owning one concern:
+
+- `sim.packing`, `sim.observables`: the shared vocabulary, a `Packing` (points, box, base,
+  supporting triplets) and what is measured on one (contacts, Z, bulk Phi, mutual pairs);
+- `sim.engine`: the simulator itself (cell lists, geometry, drop and roll, deposit,
+  restructuring cycle, invariants);
+- `sim.chains`: steady-state chains, calibration, ensembles and the HDF5 run file;
+- `sim.bridges`: supporting-triplet inference, bridge identification and geometry;
+- `sim.io`: readers and writers of other codes' files.
+
+Rooms import the shared modules and rooms below them (chains -> engine; io -> bridges),
+never the package `sim` itself. Public API (explicit re-exports only).
 """
 
 from .packing import FLOOR as FLOOR
@@ -8,13 +19,20 @@ from .packing import NO_SUPPORT as NO_SUPPORT
 from .packing import Packing as Packing
 
 # isort: split
-# --- simulator core: deposit, restructure, invariants (issue 4) ---
+# --- simulator core: deposit, restructure, invariants ---
+from . import bridges as bridges
+from . import chains as chains
+from . import engine as engine
+from . import io as io
 from . import observables as observables
-from .deposit import deposit as deposit
-from .deposit import random_base as random_base
-from .invariants import CheckReport as CheckReport
-from .invariants import PackingInvariantError as PackingInvariantError
-from .invariants import check_packing as check_packing
+from .engine.deposit import deposit as deposit
+from .engine.deposit import random_base as random_base
+from .engine.invariants import CheckReport as CheckReport
+from .engine.invariants import PackingInvariantError as PackingInvariantError
+from .engine.invariants import check_packing as check_packing
+from .engine.restructure import CycleInfo as CycleInfo
+from .engine.restructure import RestructureParams as RestructureParams
+from .engine.restructure import restructure as restructure
 from .observables import bulk_mask as bulk_mask
 from .observables import bulk_slab as bulk_slab
 from .observables import contacts as contacts
@@ -22,40 +40,37 @@ from .observables import coordination as coordination
 from .observables import mutual_fraction as mutual_fraction
 from .observables import mutual_pairs as mutual_pairs
 from .observables import volume_fraction as volume_fraction
-from .restructure import CycleInfo as CycleInfo
-from .restructure import RestructureParams as RestructureParams
-from .restructure import restructure as restructure
 
 # isort: split
-# --- chains, store, ensembles, export (issue 5) ---
-from .calibrate import CalibrationTable as CalibrationTable
-from .calibrate import amplitude_for_phi as amplitude_for_phi
-from .calibrate import calibrate as calibrate
-from .chain import SteadyStateError as SteadyStateError
-from .chain import autocorrelation_time as autocorrelation_time
-from .chain import block_mean_error as block_mean_error
-from .chain import default_cell as default_cell
-from .chain import detect_steady_state as detect_steady_state
-from .chain import run_chain as run_chain
-from .chain import summarize_run as summarize_run
-from .ensemble import expand_sweep as expand_sweep
-from .ensemble import load_sweep as load_sweep
-from .ensemble import run_ensemble as run_ensemble
-from .store import Run as Run
-from .store import RunFileError as RunFileError
-from .store import load_run as load_run
+# --- chains, store, ensembles, export ---
+from .chains.calibrate import CalibrationTable as CalibrationTable
+from .chains.calibrate import amplitude_for_phi as amplitude_for_phi
+from .chains.calibrate import calibrate as calibrate
+from .chains.chain import SteadyStateError as SteadyStateError
+from .chains.chain import autocorrelation_time as autocorrelation_time
+from .chains.chain import block_mean_error as block_mean_error
+from .chains.chain import default_cell as default_cell
+from .chains.chain import detect_steady_state as detect_steady_state
+from .chains.chain import run_chain as run_chain
+from .chains.chain import summarize_run as summarize_run
+from .chains.ensemble import expand_sweep as expand_sweep
+from .chains.ensemble import load_sweep as load_sweep
+from .chains.ensemble import run_ensemble as run_ensemble
+from .chains.store import Run as Run
+from .chains.store import RunFileError as RunFileError
+from .chains.store import load_run as load_run
 
 # isort: split
-# --- bridges, geometry, readers for other codes (issue 6) ---
-from .bridges import BridgeCatalogue as BridgeCatalogue
-from .bridges import find_bridges as find_bridges
-from .formats import ExternalFrame as ExternalFrame
-from .formats import FormatError as FormatError
-from .formats import read_contacts as read_contacts
-from .formats import read_frame as read_frame
-from .formats import read_packing as read_packing
-from .formats import to_packing as to_packing
-from .formats import write_extxyz as write_extxyz
-from .formats import write_gsd as write_gsd
-from .triplets import TripletReport as TripletReport
-from .triplets import infer_supports as infer_supports
+# --- bridges, geometry, readers for other codes ---
+from .bridges.catalogue import BridgeCatalogue as BridgeCatalogue
+from .bridges.catalogue import find_bridges as find_bridges
+from .bridges.triplets import TripletReport as TripletReport
+from .bridges.triplets import infer_supports as infer_supports
+from .io.formats import ExternalFrame as ExternalFrame
+from .io.formats import FormatError as FormatError
+from .io.formats import read_contacts as read_contacts
+from .io.formats import read_frame as read_frame
+from .io.formats import read_packing as read_packing
+from .io.formats import to_packing as to_packing
+from .io.formats import write_extxyz as write_extxyz
+from .io.formats import write_gsd as write_gsd

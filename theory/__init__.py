@@ -4,7 +4,7 @@ Public API (explicit re-exports only; see each module for the equation it implem
 """
 
 # isort: split
-# --- closed forms, symbolic derivations, exact moments (issue 2) ---
+# --- closed forms, symbolic derivations, exact moments ---
 from .closed_forms import alpha_from_p as alpha_from_p
 from .closed_forms import length_density as length_density
 from .closed_forms import length_distribution as length_distribution
@@ -27,7 +27,7 @@ from .symbolic import derivations as derivations
 from .symbolic import printed_forms as printed_forms
 
 # isort: split
-# --- SDE integration and predicted distributions (issue 3) ---
+# --- SDE integration and predicted distributions ---
 from .distributions import SinHalfGaussianFit as SinHalfGaussianFit
 from .distributions import ThetaDistribution as ThetaDistribution
 from .distributions import fit_sin_half_gaussian_histogram as fit_sin_half_gaussian_histogram

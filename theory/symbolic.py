@@ -23,7 +23,7 @@ Derivation chain (labels are the paper's equation labels):
 - survival: dS/ds = -alpha S, S(0) = 1 solved with `dsolve`; f(s) = -dS/ds, its
   normalisation; alpha from matching S(n) to the tail sum of `fexp`: alpha = -ln p.
 - beyond the paper (`cou1`, `cou2`, b != 0): stationary <theta> from the closed moment
-  hierarchy (`theory.moments`), compared with the form stated in issue 2
+  hierarchy (`theory.moments`), compared with the form in ALGORITHMS.md section 3
   (-b Delta_2^2 / (a c)); stationary Var theta from the hierarchy, compared with an
   independent Ito/Isserlis double integral of the phi^2 forcing.
 
@@ -203,7 +203,7 @@ def derivation_cpu_time() -> float:
 # -------------------------------------------------------------------- printed forms
 @lru_cache(maxsize=1)
 def printed_forms() -> dict[str, sp.Expr]:
-    """The formulas as the paper (or, beyond it, issue 2) prints them, transcribed.
+    """The formulas as the paper (or, beyond it, the design notes) prints them, transcribed.
 
     Results that have no printed form of their own are absent (`ou`, `thcor`'s ordering
     pieces, `theta_m3_stationary`); `theta_var_stationary` and `Theta_var_rate` are
@@ -370,7 +370,7 @@ def _matches(label: str, derived: sp.Expr, printed: sp.Expr) -> tuple[bool, str]
 def check_derivations() -> list[Check]:
     """Compare every derived result with its printed form (sympy proof of equality).
 
-    A result with a printed form (paper, or issue 2 for the stationary mean) is matched
+    A result with a printed form (paper, or the design notes for the stationary mean) is matched
     when  simplify(derived - printed) == 0; a beyond-paper result is compared with an
     independent derivation.  Cached: the proofs run once per process.
     """
@@ -386,7 +386,7 @@ def _check_all() -> tuple[Check, ...]:
     for label, expr in der.items():
         if label in printed:
             ok, how = _matches(label, expr, printed[label])
-            how += " (paper / issue 2)"
+            how += " (paper / design notes)"
             if label in indep:
                 ok = ok and _zero(expr - indep[label])
                 how += "; and == independent Ito/Isserlis derivation"

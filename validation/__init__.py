@@ -4,7 +4,7 @@ Public API (explicit re-exports only).
 """
 
 # isort: split
-# --- estimators, figures, report, reproduce (issue 7) ---
+# --- estimators, figures, report, reproduce ---
 from . import analysis as analysis
 from . import figures as figures
 from . import fits as fits

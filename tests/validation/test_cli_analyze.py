@@ -77,7 +77,7 @@ def test_analyze_csv_and_errors(tmp_path, capsys):
 
 
 def test_analyze_stored_run(tmp_path):
-    from sim.store import RunWriter
+    from sim.chains.store import RunWriter
 
     p = _two_bridges()
     q = p.replace(stable=np.where(np.arange(p.n) == 1, False, p.stable))  # breaks the chain

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 import sim
-from sim.calibrate import CalibrationTable
+from sim.chains.calibrate import CalibrationTable
 from validation.cli import main
 
 needs_sim = pytest.mark.skipif(
     not all(hasattr(sim, k) for k in ("deposit", "restructure", "RestructureParams")),
-    reason="simulator core (issue 4) not available",
+    reason="simulator core not available",
 )
 
 TINY = [
@@ -237,7 +237,7 @@ def test_truncated_and_foreign_files_get_clear_errors(tmp_path, capsys):
 
 @needs_sim
 def test_export_gsd_and_xyz_with_bridge_membership(tmp_path, capsys):
-    formats = pytest.importorskip("sim.formats")
+    formats = pytest.importorskip("sim.io.formats")
     pytest.importorskip("sim.bridges")
     run_file = tmp_path / "r.h5"
     assert (

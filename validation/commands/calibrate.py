@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        from sim.calibrate import amplitude_for_phi, calibrate
+        from sim.chains.calibrate import amplitude_for_phi, calibrate
 
         table = calibrate(
             args.n,

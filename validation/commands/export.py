@@ -6,7 +6,7 @@
 Writes configuration K of a run file (sim.load_run) for OVITO / freud, with per-particle
 properties: is_base, stable, and the bridge membership from sim.find_bridges (bridge id,
 -1 outside bridges, and the size of the sphere's bridge, 0 outside). Writers are
-sim.formats.write_gsd / write_extxyz. The output file is never overwritten.
+sim.io.formats.write_gsd / write_extxyz. The output file is never overwritten.
 """
 
 from __future__ import annotations
@@ -57,15 +57,12 @@ def properties(packing, *, bridges: bool = True) -> dict:  # noqa: ANN001
 def run(args: argparse.Namespace) -> int:
     try:
         import sim
-        from sim.store import RunFileError
+        from sim.chains.store import RunFileError
 
         out = Path(args.out)
         if out.exists():
             raise FileExistsError(f"--out {out} exists; nothing is overwritten")
-        try:
-            from sim import formats
-        except ImportError:
-            raise ValueError("export: sim.formats (the GSD/XYZ writers) is not available") from None
+        from sim.io import formats
         run_ = sim.load_run(args.run_file)
         if len(run_) == 0:
             raise ValueError(f"{args.run_file}: no configuration stored yet")

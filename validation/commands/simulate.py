@@ -17,7 +17,7 @@ moves the old file aside to <stem>.old-<UTC time>.h5 (nothing stored is ever del
 overwritten).
 
 Ensembles: comma lists (--n 500,2200 --phi 0.56,0.58 --seed 1,2,3) or --sweep FILE
-(JSON/TOML, see sim.ensemble) run one chain per combination into the directory --out,
+(JSON/TOML, see sim.chains.ensemble) run one chain per combination into the directory --out,
 in --workers local processes, or on a Dask cluster with --scheduler tcp://host:8786.
 """
 
@@ -143,7 +143,7 @@ def _calibration_for(
     args: argparse.Namespace, n: int, lx: float | None, ly: float | None, params: Any, path: Path
 ) -> str:
     """Path of a calibration table matching (n, cell, params); measured if absent."""
-    from sim.calibrate import calibrate, matching_calibration
+    from sim.chains.calibrate import calibrate, matching_calibration
 
     if path.exists():
         matching_calibration(path, n=n, lx=lx, ly=ly, params=params)
@@ -168,7 +168,13 @@ def _calibration_for(
 
 
 def _run(args: argparse.Namespace) -> int:
-    from sim.chain import _check_n, check_amplitude, check_target_phi, run_chain, summarize_run
+    from sim.chains.chain import (
+        _check_n,
+        check_amplitude,
+        check_target_phi,
+        run_chain,
+        summarize_run,
+    )
 
     # name a bad value before anything (a calibration, a deposit) runs
     for v in args.n or []:
@@ -185,7 +191,7 @@ def _run(args: argparse.Namespace) -> int:
     ensemble = args.sweep is not None or any(len(v) > 1 for v in lists)
 
     if ensemble:
-        from sim.ensemble import expand_sweep, load_sweep, run_ensemble
+        from sim.chains.ensemble import expand_sweep, load_sweep, run_ensemble
 
         if args.sweep:
             sweep = load_sweep(args.sweep)
@@ -316,8 +322,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.chain import SteadyStateError
-    from sim.store import RunFileError
+    from sim.chains.chain import SteadyStateError
+    from sim.chains.store import RunFileError
 
     try:
         return _run(args)

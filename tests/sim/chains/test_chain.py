@@ -1,5 +1,5 @@
 """Chains: the statistics helpers on synthetic AR(1) series with known answers, input
-validation, and tiny real chains (simulator of issue 4).
+validation, and tiny real chains (the restructuring simulator).
 
 AR(1): x_t = a x_{t-1} + e_t, e_t ~ N(0, 1): variance 1 / (1 - a^2), autocorrelation
 rho(t) = a^t, integrated autocorrelation time tau = 1 + 2 sum rho = (1 + a) / (1 - a).
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import sim
-from sim.chain import (
+from sim.chains.chain import (
     autocorrelation_time,
     block_mean_error,
     default_cell,
@@ -151,7 +151,7 @@ def test_bad_output_names_are_refused(tmp_path):
 # ---------------------------------------------------------------------------- real chains
 needs_sim = pytest.mark.skipif(
     not all(hasattr(sim, k) for k in ("deposit", "restructure", "RestructureParams")),
-    reason="simulator core (issue 4) not available",
+    reason="simulator core not available",
 )
 
 TINY = {"n": 250, "lx": 5.0, "ly": 5.0, "amplitude": 0.3}
@@ -284,7 +284,7 @@ def test_interrupted_detection_phases_resume_identically(tmp_path, monkeypatch, 
     # measurement >= 12 cycles (min_tau_cycles)
     kill_at = ref.warmup_cycles - 2 if phase == "warmup" else ref.warmup_cycles + 3
     assert 0 < kill_at < ref.cycles[0]
-    import sim.chain as chain
+    import sim.chains.chain as chain
 
     real = chain._cycle
 

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 import sim
-from sim.ensemble import chain_filename, expand_sweep, load_sweep, run_ensemble
+from sim.chains.ensemble import chain_filename, expand_sweep, load_sweep, run_ensemble
 
 needs_sim = pytest.mark.skipif(
     not all(hasattr(sim, k) for k in ("deposit", "restructure", "RestructureParams")),
-    reason="simulator core (issue 4) not available",
+    reason="simulator core not available",
 )
 
 

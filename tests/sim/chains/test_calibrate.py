@@ -5,12 +5,12 @@ import json
 import pytest
 
 import sim
-from sim.calibrate import CalibrationTable, amplitude_for_phi, calibrate
+from sim.chains.calibrate import CalibrationTable, amplitude_for_phi, calibrate
 from validation.cli import main
 
 needs_sim = pytest.mark.skipif(
     not all(hasattr(sim, k) for k in ("deposit", "restructure", "RestructureParams")),
-    reason="simulator core (issue 4) not available",
+    reason="simulator core not available",
 )
 
 

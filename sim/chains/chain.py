@@ -24,7 +24,7 @@ variance of a mean of M samples is ``sigma^2 tau / M``; an AR(1) series with
 coefficient a has tau = (1 + a)/(1 - a)), the default spacing of 2 tau leaves
 correlations ``rho <~ exp(-2 tau / tau_exp) ~ exp(-4)`` between stored configurations.
 
-Everything is stored in a crash-safe run file (`sim.store`); a killed chain resumes
+Everything is stored in a crash-safe run file (`sim.chains.store`); a killed chain resumes
 exactly (`resume=True`).
 """
 
@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from .packing import Packing
+from ..packing import Packing
 from .store import RunWriter, cycle_seed, deposit_seed, load_run
 
 MAX_N = 1_000_000
@@ -279,7 +279,7 @@ def _params_object(params: Any, amplitude: float | None) -> Any:
 def observe(packing: Packing, settings: Mapping[str, Any]) -> dict[str, float]:
     """Per-cycle observables: bulk Phi, bulk Z (contact tolerance `contact_tol`) and the
     number of unstable spheres."""
-    from .observables import coordination, volume_fraction
+    from ..observables import coordination, volume_fraction
 
     mb, mt = settings["margin_bottom"], settings["margin_top"]
     try:
@@ -307,7 +307,7 @@ def _cycle(packing: Packing, params: Any, seed: int, k: int) -> Packing:
 
 
 def _default_contact_tol(params: Any) -> float:
-    from .observables import DEFAULT_CONTACT_TOL
+    from ..observables import DEFAULT_CONTACT_TOL
 
     for name in ("contact_tol", "contact_tolerance"):
         if hasattr(params, name):
@@ -433,15 +433,15 @@ def run_chain(
 
     **Arguments:**
 
-    - `out`: the run file (HDF5, `sim.store`). An existing file is refused unless
+    - `out`: the run file (HDF5, `sim.chains.store`). An existing file is refused unless
       `resume` (continue it) or `force` (move it aside to ``<stem>.old-<UTC time>.h5``;
       nothing stored is ever deleted or overwritten).
     - `n`: mobile spheres (the rough base comes on top, `sim.deposit`).
     - `configs`: configurations to store. On resume it may be raised to extend a run.
-    - `seed`: master seed (>= 0); cycle k uses `sim.store.cycle_seed` (seed, k).
+    - `seed`: master seed (>= 0); cycle k uses `sim.chains.store.cycle_seed` (seed, k).
     - `lx`, `ly`: cell (default `default_cell` (n)).
     - `amplitude`: shaking amplitude A (overrides ``params.amplitude``); or `phi`: a
-      target bulk volume fraction, turned into A by `sim.calibrate.amplitude_for_phi`
+      target bulk volume fraction, turned into A by `sim.chains.calibrate.amplitude_for_phi`
       with the `calibration` table (a `CalibrationTable` or the path of its JSON).
     - `params`: `sim.RestructureParams` (or its dict) for every other knob.
     - `every`: store every `every` cycles instead of ``ceil(spacing_factor * tau)``.
@@ -570,7 +570,7 @@ def run_chain(
         if calibration is None:
             raise ValueError(
                 "phi (target volume fraction) needs a calibration table: run "
-                "`bridgestat calibrate` (sim.calibrate) and pass it as calibration"
+                "`bridgestat calibrate` (sim.chains.calibrate) and pass it as calibration"
             )
         from .calibrate import amplitude_for_phi, matching_calibration
 
@@ -579,7 +579,7 @@ def run_chain(
         calib_dict = table.to_dict()
     p = _params_object(params, amplitude)
 
-    from .observables import DEFAULT_MARGIN_BOTTOM, DEFAULT_MARGIN_TOP
+    from ..observables import DEFAULT_MARGIN_BOTTOM, DEFAULT_MARGIN_TOP
 
     settings: dict[str, Any] = {
         "n": n,

@@ -1,4 +1,4 @@
-"""Invariants of a simulator packing (ALGORITHMS.md section 1, issue 4 section 4).
+"""Invariants of a simulator packing (ALGORITHMS.md section 1).
 
 `check_packing` verifies, independently of the simulator's own bookkeeping:
 
@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .packing import FLOOR, NO_SUPPORT, Packing
+from ..packing import FLOOR, NO_SUPPORT, Packing
 
 __all__ = ["CheckReport", "PackingInvariantError", "check_packing"]
 

@@ -143,7 +143,7 @@ def test_simulator_packing_inferred_triplets_are_valid():
     the triangle test (the simulator's own invariant checker), and the recorded triplet
     is among the stable candidates, so the inference recovers most of them."""
     if not (hasattr(sim, "deposit") and hasattr(sim, "restructure")):
-        pytest.skip("sim.deposit / sim.restructure (issue 4) not available")
+        pytest.skip("sim.deposit / sim.restructure not available")
     p = sim.restructure(sim.deposit(300, lx=6.0, ly=6.0, seed=11), sim.RestructureParams(), seed=12)
     q, rep = infer_supports(p, floor_z=0.0)  # the simulator's floor is z = 0
     mob = ~p.is_base

@@ -41,9 +41,9 @@ from typing import Any
 
 import numpy as np
 
-from .observables import DEFAULT_CONTACT_TOL, contacts
-from .packing import Packing
-from .triplets import TripletReport, infer_supports
+from ..bridges.triplets import TripletReport, infer_supports
+from ..observables import DEFAULT_CONTACT_TOL, contacts
+from ..packing import Packing
 
 __all__ = [
     "FORMATS",

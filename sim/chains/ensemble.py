@@ -2,7 +2,7 @@
 
 A sweep is a small mapping (a JSON or TOML file, or a dict) whose list-valued keys
 ``n``, ``seed`` (or ``seeds``), ``phi`` or ``amplitude`` are expanded as a Cartesian
-product; every other key is passed to `sim.chain.run_chain` for every chain. Example
+product; every other key is passed to `sim.chains.chain.run_chain` for every chain. Example
 (TOML)::
 
     n = [2200]
@@ -181,7 +181,7 @@ def run_ensemble(
     Progress: with one local worker each chain shows its bar over cycles; in parallel
     (processes or Dask) a bar over finished chains.
 
-    Returns one summary per chain (`sim.chain.summarize_run` plus ``ok``, ``error``,
+    Returns one summary per chain (`sim.chains.chain.summarize_run` plus ``ok``, ``error``,
     ``wall_s``) and writes them to ``out_dir/ensemble_summary.json`` (an older summary
     is moved aside, never overwritten).
     """

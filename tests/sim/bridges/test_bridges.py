@@ -230,7 +230,7 @@ def test_bad_parameters():
 @pytest.fixture(scope="module")
 def restructured():
     if not (hasattr(sim, "deposit") and hasattr(sim, "restructure")):
-        pytest.skip("sim.deposit / sim.restructure (issue 4) not available")
+        pytest.skip("sim.deposit / sim.restructure not available")
     p = sim.deposit(300, lx=6.0, ly=6.0, seed=11)
     return sim.restructure(p, sim.RestructureParams(), seed=12)
 
@@ -307,7 +307,7 @@ def test_end_to_end_rules_agree_on_paths(restructured):
 
 # --------------------------------------------------------------------- triangulation
 def _kernel_triangles(xy: np.ndarray) -> set[tuple[int, ...]]:
-    from sim.bridge_geometry import SMALL_DELAUNAY_MAX, _small_delaunay
+    from sim.bridges.geometry import SMALL_DELAUNAY_MAX, _small_delaunay
 
     m = len(xy)
     out = np.empty((4 * m, 3), dtype=np.int64)
@@ -345,10 +345,10 @@ def test_sequential_deposit_has_no_bridges():
     """The paper: bridges "cannot be formed by the sequential placement of individual
     particles" -- a drop-and-roll deposit has none, with recorded or inferred triplets."""
     if not hasattr(sim, "deposit"):
-        pytest.skip("sim.deposit (issue 4) not available")
+        pytest.skip("sim.deposit not available")
     p = sim.deposit(150, lx=6.0, ly=6.0, seed=3)
     cat = find_bridges(p)
-    assert len(cat) == 0 and list(cat.table.columns) == list(sim.bridges.TABLE_COLUMNS)
+    assert len(cat) == 0 and list(cat.table.columns) == list(sim.bridges.catalogue.TABLE_COLUMNS)
     s = cat.summary()
     assert (
         s["n_bridges"] == 0 and s["fraction_in_bridges"] == 0.0 and np.isnan(s["linear_fraction"])

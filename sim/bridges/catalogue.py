@@ -16,7 +16,7 @@ path) and counts the bridges where the two definitions disagree. ``linear`` is t
 paper's count rule ``n_b == n + 2``.
 
 Geometry (main axis, Theta, azimuth, base extension b, end-to-end distance for `nudef`,
-vertical extent for `zed`) is computed by `sim.bridge_geometry`; its module docstring
+vertical extent for `zed`) is computed by `sim.bridges.geometry`; its module docstring
 lists the choices made where the paper is silent.
 
 Choices made here (named parameters of `find_bridges`):
@@ -24,7 +24,7 @@ Choices made here (named parameters of `find_bridges`):
 - `stable_only` (default True): only the triplets of stable spheres are read (an
   unstable sphere's partial record is ignored), so unstable spheres are in no bridge.
 - `floor_rule`: how a ``FLOOR`` entry of a bridge sphere's triplet counts (see
-  `sim.bridge_geometry`; default ``"image"``: one base element per floor contact,
+  `sim.bridges.geometry`; default ``"image"``: one base element per floor contact,
   placed at the mirror image of the sphere). ``n_base`` counts base spheres plus floor
   elements, ``n_base_spheres`` and ``n_floor`` count them separately.
 - fractions are of mobile (non-base) spheres.
@@ -40,7 +40,9 @@ import pandas as pd
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .bridge_geometry import (
+from ..observables import mutual_pairs
+from ..packing import FLOOR, Packing
+from .geometry import (
     AXIS_RULES,
     END_TO_END_RULES,
     FLOOR_RULES,
@@ -49,8 +51,6 @@ from .bridge_geometry import (
     main_axes,
     unwrap_members,
 )
-from .observables import mutual_pairs
-from .packing import FLOOR, Packing
 
 __all__ = ["BridgeCatalogue", "find_bridges", "TABLE_COLUMNS"]
 
@@ -205,7 +205,7 @@ def find_bridges(
 
     - `packing`: a `sim.Packing` with supporting triplets (``supports``).
     - `axis_rule`: ``"delaunay"`` or ``"all_triplets"`` (triangulation of the base for
-      the main axis, `sim.bridge_geometry`).
+      the main axis, `sim.bridges.geometry`).
     - `max_edge`: longest admissible triangle edge (diameters) for a "connected triplet".
     - `normal_weight`: ``"unit"`` or ``"area"``.
     - `end_to_end_rule`: ``"graph"`` or ``"max"`` (end spheres of non-path bridges).

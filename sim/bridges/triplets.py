@@ -46,8 +46,8 @@ import dataclasses
 import numba as nb
 import numpy as np
 
-from .observables import DEFAULT_CONTACT_TOL, contacts
-from .packing import FLOOR, NO_SUPPORT, Packing
+from ..observables import DEFAULT_CONTACT_TOL, contacts
+from ..packing import FLOOR, NO_SUPPORT, Packing
 
 __all__ = ["TRIPLET_RULES", "TripletReport", "infer_supports"]
 

@@ -12,7 +12,7 @@ centres (z defaults to 1/2), or ``"none"`` (a flat floor only).
 
 **Deposit**: mobile spheres are added one at a time at a uniformly random (x, y); each
 is placed at the exact height of its first contact on a vertical fall and then rolls
-(on one, then two spheres) until it is stable (`sim.drop_and_roll.sequential_deposit`).
+(on one, then two spheres) until it is stable (`sim.engine.drop_and_roll.sequential_deposit`).
 Only spheres already at rest are present, so no mutual stabilisation can form.
 """
 
@@ -28,10 +28,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from ..packing import NO_SUPPORT, Packing
 from . import drop_and_roll as dr
 from .cells import build_cells, make_grid
 from .invariants import check_packing
-from .packing import NO_SUPPORT, Packing
 from .restructure import _STABILITY, _fit_step, _seeds
 
 __all__ = ["deposit", "random_base"]

@@ -13,7 +13,7 @@ section 1).
    probability ``min(1, exp(-dz / T))``. Optional early stop (``mc_stop_window``): after
    each window of sweeps, stop if the mean mobile height fell by less than
    ``mc_stop_tol``.
-3. **Collective drop and roll** (`sim.drop_and_roll.collective_drop`): rounds in order
+3. **Collective drop and roll** (`sim.engine.drop_and_roll.collective_drop`): rounds in order
    of increasing height; every unstable sphere takes one step of at most ``drop_step``
    along its path of steepest descent against the current positions of all others.
 
@@ -36,10 +36,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from ..packing import NO_SUPPORT, Packing
 from . import drop_and_roll as dr
 from .cells import build_cells, cell_update, fold, gather, make_grid, overlaps_any
 from .invariants import check_packing
-from .packing import NO_SUPPORT, Packing
 
 __all__ = ["RestructureParams", "CycleInfo", "restructure"]
 
@@ -388,7 +388,7 @@ def restructure(
     recorded during the drop and roll, ``stable = False`` and ``NO_SUPPORT`` for those
     not stabilised within ``params.max_rounds``), and with ``return_info=True`` also a
     `CycleInfo`. ``check=True`` runs `sim.check_packing` on the result and raises
-    `sim.invariants.PackingInvariantError` on a violation.
+    `sim.engine.invariants.PackingInvariantError` on a violation.
     """
     if params is None:
         params = RestructureParams()

@@ -1,4 +1,4 @@
-"""Geometry kernels of the drop and roll (sim.geometry, sim.drop_and_roll.sphere_turn).
+"""Geometry kernels of the drop and roll (sim.engine.geometry, drop_and_roll.sphere_turn).
 
 Tolerances: contact distances are preserved by construction (rotations about the
 supports), so only float64 round-off remains: ~1e-15 per step, tested at 1e-12.
@@ -12,9 +12,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import nnls
 
-from sim import drop_and_roll as dr
-from sim.cells import build_cells, make_grid
-from sim.geometry import arc_entering_root, cone_select, forces3, triangle_contains
+from sim.engine import drop_and_roll as dr
+from sim.engine.cells import build_cells, make_grid
+from sim.engine.geometry import arc_entering_root, cone_select, forces3, triangle_contains
 
 L = 12.0
 CENTRE = np.array([6.0, 6.0, 4.0])

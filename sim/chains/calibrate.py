@@ -10,8 +10,8 @@ A = 0.1 with T = 0.005 and 2000 sweeps).
 `calibrate` runs one chain per amplitude, all from the same deposit and with the same
 per-cycle seeds (common random numbers, so differences between amplitudes are not
 blurred by independent noise), detects each chain's steady state
-(`sim.chain.detect_steady_state`), and reports the mean of Phi over the steady cycles
-with a block-means standard error (`sim.chain.block_mean_error`). `amplitude_for_phi`
+(`sim.chains.chain.detect_steady_state`), and reports the mean of Phi over the steady cycles
+with a block-means standard error (`sim.chains.chain.block_mean_error`). `amplitude_for_phi`
 inverts the measured curve by piecewise-linear interpolation; the interpolation error
 is second order in the amplitude spacing and is not included in the error bars.
 """
@@ -271,7 +271,7 @@ def calibrate(
 
     **Arguments:**
 
-    - `n`, `lx`, `ly`, `seed`: the deposit (as `sim.chain.run_chain`).
+    - `n`, `lx`, `ly`, `seed`: the deposit (as `sim.chains.chain.run_chain`).
     - `amplitudes`: shaking amplitudes A (each in (0, 10], distinct).
     - `cycles`: restructuring cycles per amplitude (the steady state must be detected
       within them, with at least 10 steady cycles left for the mean; otherwise the
@@ -308,8 +308,8 @@ def calibrate(
                 raise FileExistsError(f"{out_paths[ext]} exists; nothing is overwritten")
 
     base = _params_object(params, amps[0])
+    from ..observables import DEFAULT_MARGIN_BOTTOM, DEFAULT_MARGIN_TOP
     from .chain import _default_contact_tol
-    from .observables import DEFAULT_MARGIN_BOTTOM, DEFAULT_MARGIN_TOP
 
     settings = {
         "n": n,

@@ -46,7 +46,7 @@ from typing import Any, overload
 
 import numpy as np
 
-from .packing import Packing
+from ..packing import Packing
 
 FORMAT_NAME = "bridgestat.run"
 FORMAT_VERSION = 1
@@ -178,7 +178,7 @@ class RunWriter:
     """Appends cycles and configurations to a run file (see the module docstring).
 
     Use `RunWriter.create` for a new file and `RunWriter.open` to resume one; the
-    chain driver (`sim.chain.run_chain`) is the only intended caller.
+    chain driver (`sim.chains.chain.run_chain`) is the only intended caller.
     """
 
     def __init__(self, path: Path, fh: Any, commit: dict[str, Any]) -> None:
@@ -443,7 +443,7 @@ class Run(Sequence[Packing]):
 
     def restructure_params(self) -> Any:
         """The run's parameters as a `sim.RestructureParams`."""
-        from . import RestructureParams  # type: ignore[attr-defined]
+        from ..engine.restructure import RestructureParams  # type: ignore[attr-defined]
 
         return RestructureParams.from_dict(self.params)
 

@@ -1,6 +1,6 @@
 """The run store: commit protocol, lossless round trip, foreign / truncated files.
 
-These tests drive `sim.store.RunWriter` directly with hand-made packings (no
+These tests drive `sim.chains.store.RunWriter` directly with hand-made packings (no
 simulator), so they test the store alone; the chain tests cover it end to end."""
 
 import h5py
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sim import Packing, load_run
-from sim.store import RunFileError, RunWriter, cycle_seed, deposit_seed
+from sim.chains.store import RunFileError, RunWriter, cycle_seed, deposit_seed
 
 
 def _packing(rng, n=12):

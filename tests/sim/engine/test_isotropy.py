@@ -10,7 +10,7 @@ import pytest
 from scipy import stats
 
 import sim
-from sim.geometry import cone_select
+from sim.engine.geometry import cone_select
 
 
 def _rot_z(a):

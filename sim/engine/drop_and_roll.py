@@ -3,7 +3,7 @@ restructuring cycle) and the sequential deposit (ALGORITHMS.md sections 1 and 5)
 
 A *turn* of sphere ``i`` looks at its contacts (gap ``<= contact_tol``, the floor
 ``z = 1/2`` included), picks the motion by projecting gravity on the cone allowed by
-those contacts (`sim.geometry.cone_select`: fall / roll on one / roll on two / stable)
+those contacts (`sim.engine.geometry.cone_select`: fall / roll on one / roll on two / stable)
 and moves along that path by at most ``step`` (arc
 length), stopping exactly at the first event: first contact with another sphere or the
 floor (closed-form entering root), the rolling contact's normal turning horizontal
@@ -15,7 +15,7 @@ turn (``>= 1``, never snapped).
 triplets (the forces are then indeterminate; the paper is silent): the history one,
 the two spheres the sphere was rolling on plus the sphere that stopped it, when that
 triplet holds the weight; otherwise the triplet whose smallest contact force is largest
-(`sim.geometry.cone_select`). Neither depends on the order of the contacts: taking the
+(`sim.engine.geometry.cone_select`). Neither depends on the order of the contacts: taking the
 first valid triplet in the contact list (whose order follows the cell scan, -x before
 +x, then -y before +y) biased the supports towards -x, -y and gave bridge axes a
 preferred azimuth (tests/sim/test_isotropy.py). The history rule leaves ~1.3 % of the
@@ -36,7 +36,7 @@ but not by force balance, 4 stable spheres whose recorded triplet failed the fin
 """
 
 # numba's on-disk cache (cache=True) is keyed on this file only: after changing a kernel
-# of sim.geometry or sim.cells that these call, change this file too (or delete
+# of sim.engine.geometry or sim.engine.cells that these call, change this file too (or delete
 # sim/__pycache__), or the cached kernels keep the old code.
 # numba kernels draw from numba's own generator (legacy np.random API inside @njit), seeded
 # explicitly from a numpy SeedSequence per stage:
