@@ -1,15 +1,27 @@
 """File formats: packings from other codes in, packings out for visualisation.
 
-Owns the readers of LAMMPS/LIGGGHTS dumps and local contact dumps, GSD (HOOMD/OVITO),
-extended XYZ and CSV tables, their conversion to a `Packing` (`to_packing`,
-`read_packing`), and the GSD / extended-XYZ writers.
+One module per format: `lammps` (LAMMPS/LIGGGHTS text dumps), `contacts` (contact lists:
+LAMMPS local dumps and tables, with normal forces), `gsd` (HOOMD/OVITO GSD), `extxyz`
+(extended XYZ), `table` (CSV). `frame` holds the `ExternalFrame` every reader returns,
+`dispatch` picks the reader from the extension (`read_frame`), and `convert` turns a
+frame into a `Packing` (`to_packing`, `read_packing`: base, floor, supporting triplets).
+`formats` re-exports all of them under the former single module's name.
 """
 
-from .formats import ExternalFrame as ExternalFrame
-from .formats import FormatError as FormatError
-from .formats import read_contacts as read_contacts
-from .formats import read_frame as read_frame
-from .formats import read_packing as read_packing
-from .formats import to_packing as to_packing
-from .formats import write_extxyz as write_extxyz
-from .formats import write_gsd as write_gsd
+from .contacts import FORCE_NAMES as FORCE_NAMES
+from .contacts import read_contact_forces as read_contact_forces
+from .contacts import read_contact_list as read_contact_list
+from .contacts import read_contacts as read_contacts
+from .convert import read_packing as read_packing
+from .convert import to_packing as to_packing
+from .dispatch import FORMATS as FORMATS
+from .dispatch import detect_format as detect_format
+from .dispatch import read_frame as read_frame
+from .extxyz import read_extxyz as read_extxyz
+from .extxyz import write_extxyz as write_extxyz
+from .frame import ExternalFrame as ExternalFrame
+from .frame import FormatError as FormatError
+from .gsd import read_gsd as read_gsd
+from .gsd import write_gsd as write_gsd
+from .lammps import read_lammps_dump as read_lammps_dump
+from .table import read_csv as read_csv

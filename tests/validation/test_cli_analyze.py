@@ -104,3 +104,45 @@ def test_analyze_stored_run(tmp_path):
     s2 = json.loads((out2 / "summary.json").read_text())
     assert s2["per_config"][0]["triplets"] == "inferred"
     assert s2["per_config"][0]["n_bridges"] == 2
+
+
+def test_analyze_reads_contact_forces_and_rule_seed(tmp_path, monkeypatch):
+    """--force-column (or a detectable header) reads the contact forces and hands them to
+    the triplet inference; --rule-seed reaches it only for the random rule."""
+    import sim.io.convert as convert
+
+    real = convert.infer_supports
+    seen: dict = {}
+
+    def spy(pk, **kw):
+        seen.clear()
+        seen.update(kw)
+        kw.pop("contact_forces", None)
+        kw.pop("seed", None)
+        return real(pk, **kw)
+
+    monkeypatch.setattr(convert, "infer_supports", spy)
+    p = _two_bridges()
+    ids = 1 + np.arange(p.n)
+    dump = tmp_path / "pour.dump"
+    write_lammps_dump(dump, p, ids=ids, frames=1)
+    pairs = sim.contacts(p, tol=1e-9)
+    cfile = tmp_path / "contacts.local"
+    write_local_dump(cfile, ids[pairs])  # forces 0.5 + k in column c_cont[3]
+    out = tmp_path / "res"
+    argv = ["analyze", str(dump), "--contacts", str(cfile), "--out", str(out)]
+    assert main(argv) == 0
+    assert "contact_forces" not in seen  # no force column detectable in this header
+    assert main([*argv, "--force", "--force-column", "c_cont[3]"]) == 0
+    np.testing.assert_array_equal(seen["contact_forces"], 0.5 + np.arange(len(pairs)))
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["source"]["contact_forces"] is True and summ["n_bridges"] == 2
+    table = tmp_path / "c.csv"
+    rows = [f"{ids[a]},{ids[b]},{2.0 + k}" for k, (a, b) in enumerate(pairs)]
+    table.write_text("id1,id2,fn\n" + "\n".join(rows) + "\n")
+    argv2 = ["analyze", str(dump), "--contacts", str(table), "--out", str(out), "--force"]
+    assert main(argv2) == 0
+    np.testing.assert_array_equal(seen["contact_forces"], 2.0 + np.arange(len(pairs)))
+    assert "seed" not in seen
+    assert main([*argv, "--force", "--force-column", "nope"]) == 2
+    assert main(["analyze", str(dump), "--force-column", "fn", "--out", str(out)]) == 2

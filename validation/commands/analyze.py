@@ -64,6 +64,18 @@ def _rise(text: str) -> float | None:
         raise argparse.ArgumentTypeError(f"expected a number or 'none', got {text!r}") from None
 
 
+def _rule(text: str) -> str:
+    """A triplet rule of `sim.infer_supports` (imported here, when analyze runs, so that
+    building the command line does not import the simulator)."""
+    from sim.bridges.triplets import TRIPLET_RULES
+
+    if text not in TRIPLET_RULES:
+        raise argparse.ArgumentTypeError(
+            f"invalid choice {text!r} (choose from {', '.join(TRIPLET_RULES)})"
+        )
+    return text
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", help="packing file or run file (.h5)")
     parser.add_argument(
@@ -105,10 +117,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--base-types", default=None, help="particle types forming the base (T1,T2)"
     )
     parser.add_argument(
+        "--force-column",
+        default=None,
+        metavar="NAME",
+        help="normal-force column of the contact file (header name or 1-based position; "
+        "default: detected by header name, sim.io.FORCE_NAMES: fn, force, ...)",
+    )
+    parser.add_argument(
         "--rule",
-        choices=("lowest", "largest_area", "most_central"),
+        type=_rule,
         default="lowest",
-        help="choice among stable candidate triplets (default lowest)",
+        help="choice among stable candidate triplets, one of sim.bridges.triplets.TRIPLET_RULES "
+        "(default lowest)",
+    )
+    parser.add_argument(
+        "--rule-seed",
+        type=int,
+        default=0,
+        help="seed of the 'random' triplet rule (default 0)",
     )
     parser.add_argument(
         "--max-rise",
@@ -229,7 +255,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
     fmt = args.format
     stored = fmt == "run" or (fmt is None and src.suffix.lower() in _RUN_EXT)
-    tri_kw = dict(contact_tol=args.contact_tol, rule=args.rule, max_rise=args.max_rise)
+    tri_kw: dict[str, Any] = dict(
+        contact_tol=args.contact_tol, rule=args.rule, max_rise=args.max_rise
+    )
     t0 = time.perf_counter()
     per_config: list[dict] = []
     tables = []
@@ -241,7 +269,8 @@ def run(args: argparse.Namespace) -> int:
                 pk = runobj[item] if runobj is not None else item
                 report = None
                 if args.infer:
-                    pk, report = sim.infer_supports(pk, **tri_kw)
+                    seed_kw = {"seed": args.rule_seed} if args.rule == "random" else {}
+                    pk, report = sim.infer_supports(pk, **tri_kw, **seed_kw)
                 cat, summ = _analyse(pk, args, None, report)
                 if runobj is not None:
                     summ["config"] = k
@@ -254,13 +283,19 @@ def run(args: argparse.Namespace) -> int:
         else:
             if args.contact_columns is not None and args.contacts is None:
                 raise ValueError("--contact-columns needs --contacts")
+            if args.force_column is not None and args.contacts is None:
+                raise ValueError("--force-column needs --contacts")
             frame = sim.read_frame(
                 src, format=fmt, frame=args.frame, rescale=not args.no_rescale, box=args.box
             )
-            pairs = None
+            pairs = forces = None
             if args.contacts is not None:
-                pairs = sim.read_contacts(
-                    args.contacts, ids=frame.ids, columns=args.contact_columns
+                pairs, forces = sim.io.read_contact_list(
+                    args.contacts,
+                    ids=frame.ids,
+                    columns=args.contact_columns,
+                    force_column=args.force_column,
+                    forces=True if args.force_column is not None else None,
                 )
             base_types = None
             if args.base_types is not None:
@@ -272,11 +307,13 @@ def run(args: argparse.Namespace) -> int:
             pk, report = sim.to_packing(
                 frame,
                 contact_pairs=pairs,
+                contact_forces=forces,
                 base=args.base,
                 base_tol=args.base_tol,
                 base_types=base_types,
                 infer=True if args.infer else None,
                 overlap_tol=args.overlap_tol,
+                seed=args.rule_seed,
                 **tri_kw,
             )
             cat, summ = _analyse(pk, args, pairs, report)
@@ -286,6 +323,7 @@ def run(args: argparse.Namespace) -> int:
                 "length_unit": frame.length_unit,
                 "periodic_xy": list(frame.periodic),
                 "contacts_file": args.contacts,
+                "contact_forces": forces is not None,
             }
             tables.append(cat.table)
             per_config.append(summ)

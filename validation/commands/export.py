@@ -6,7 +6,7 @@
 Writes configuration K of a run file (sim.load_run) for OVITO / freud, with per-particle
 properties: is_base, stable, and the bridge membership from sim.find_bridges (bridge id,
 -1 outside bridges, and the size of the sphere's bridge, 0 outside). Writers are
-sim.io.formats.write_gsd / write_extxyz. The output file is never overwritten.
+sim.write_gsd / sim.write_extxyz. The output file is never overwritten.
 """
 
 from __future__ import annotations
@@ -62,7 +62,6 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.out)
         if out.exists():
             raise FileExistsError(f"--out {out} exists; nothing is overwritten")
-        from sim.io import formats
         run_ = sim.load_run(args.run_file)
         if len(run_) == 0:
             raise ValueError(f"{args.run_file}: no configuration stored yet")
@@ -74,9 +73,9 @@ def run(args: argparse.Namespace) -> int:
         packing = run_[k]
         props = properties(packing, bridges=not args.no_bridges)
         if args.format == "gsd":
-            formats.write_gsd(packing, out, properties=props)
+            sim.write_gsd(packing, out, properties=props)
         else:
-            formats.write_extxyz(packing, out, properties=props)
+            sim.write_extxyz(packing, out, properties=props)
     except (ValueError, FileExistsError, FileNotFoundError, RunFileError) as exc:
         print(f"bridgestat export: error: {exc}", file=sys.stderr)
         return 2

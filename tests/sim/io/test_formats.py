@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sim import FormatError, Packing, find_bridges, read_contacts, read_frame, to_packing
-from sim.io.formats import detect_format, read_packing, write_extxyz, write_gsd
+from sim.io import detect_format, read_packing, write_extxyz, write_gsd
 from tests.sim.bridge_builders import (
     as_packing,
     loop_bridge,
