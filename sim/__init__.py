@@ -39,6 +39,7 @@ from .observables import contacts as contacts
 from .observables import coordination as coordination
 from .observables import mutual_fraction as mutual_fraction
 from .observables import mutual_pairs as mutual_pairs
+from .observables import support_heights as support_heights
 from .observables import volume_fraction as volume_fraction
 
 # isort: split

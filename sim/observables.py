@@ -25,6 +25,8 @@ spheres cut by the slab boundaries contribute their exact share.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -36,6 +38,8 @@ __all__ = [
     "volume_fraction",
     "contacts",
     "coordination",
+    "SupportHeights",
+    "support_heights",
     "mutual_pairs",
     "mutual_fraction",
 ]
@@ -178,22 +182,76 @@ def coordination(
     tol: float = DEFAULT_CONTACT_TOL,
     margin_bottom: float = DEFAULT_MARGIN_BOTTOM,
     margin_top: float = DEFAULT_MARGIN_TOP,
+    pairs: np.ndarray | None = None,
+    mask: np.ndarray | None = None,
 ) -> float:
     """Mean contact number Z of the bulk mobile spheres (`bulk_mask`).
 
     Counts, for each bulk sphere, every sphere (mobile or base) within
-    ``(d_i + d_j)/2 + tol`` (`contacts`). The paper reports Z = 4.6 +- 0.1 for its
-    restructured packings; a sequential deposit (each sphere on three spheres already
-    at rest, no contact shared) gives Z close to 6. A consistency check for
-    triplet-recorded packings is ``Z ~ 6 - 2 M / N`` (M mutual pairs, `mutual_pairs`).
+    ``(d_i + d_j)/2 + tol`` (`contacts`), or its pairs in a given contact list `pairs`
+    (``(M, 2)`` indices, e.g. from the code that made the packing). `mask` replaces the
+    bulk slab by another selection of spheres (e.g. all mobile spheres of a packing too
+    thin for a slab). The paper reports Z = 4.6 +- 0.1 for its restructured packings; a
+    sequential deposit (each sphere on three spheres already at rest, no contact
+    shared) gives Z close to 6. A consistency check for triplet-recorded packings is
+    ``Z ~ 6 - 2 M / N`` (M mutual pairs, `mutual_pairs`).
     """
-    mask = bulk_mask(packing, margin_bottom=margin_bottom, margin_top=margin_top)
+    if mask is None:
+        mask = bulk_mask(packing, margin_bottom=margin_bottom, margin_top=margin_top)
+    else:
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (packing.n,):
+            raise ValueError(f"coordination: mask must have shape ({packing.n},)")
     nb = int(mask.sum())
     if nb == 0:
         raise ValueError("coordination: no mobile sphere in the bulk slab")
-    pairs = contacts(packing, tol=tol)
-    cnt = np.bincount(pairs.ravel(), minlength=packing.n)
+    if pairs is None:
+        pairs = contacts(packing, tol=tol)
+    cnt = np.bincount(np.asarray(pairs, dtype=np.int64).ravel(), minlength=packing.n)
     return float(cnt[mask].sum() / nb)
+
+
+@dataclasses.dataclass(frozen=True)
+class SupportHeights:
+    """How high the supports of a packing's triplets sit (`support_heights`)."""
+
+    n_triplet_contacts: int
+    fraction_above_centre: float
+    fraction_above_half_d: float
+    max_rise: float
+
+    def to_dict(self) -> dict[str, float | int]:
+        return dataclasses.asdict(self)
+
+
+def support_heights(packing: Packing) -> SupportHeights:
+    """Heights of the supporting spheres relative to the spheres they hold.
+
+    Over every sphere-sphere contact of a supporting triplet (mobile sphere i, support
+    j >= 0; floor contacts excluded), the rise ``z_j - z_i``: the fraction of contacts
+    with the support's centre above i's centre (rise > 0), and above it by more than
+    half the pair's mean diameter (rise > (d_i + d_j)/4), and the largest rise. Of two
+    mutually stabilised spheres one supports the other from above, so some rises are
+    positive in any packing; a triplet rule that reaches far shows as a large fraction
+    above 0.5 d (restructured simulator packings: 34 % above the centre, ~10 % above
+    0.66 d, `sim.infer_supports`).
+    """
+    sup = packing.supports
+    i = np.repeat(np.arange(packing.n), 3)
+    j = sup.ravel()
+    ok = (j >= 0) & np.repeat(~packing.is_base, 3)
+    i, j = i[ok], j[ok]
+    if i.size == 0:
+        return SupportHeights(0, float("nan"), float("nan"), float("nan"))
+    z = packing.points[:, 2]
+    rise = z[j] - z[i]
+    half_d = 0.25 * (packing.diameters[i] + packing.diameters[j])
+    return SupportHeights(
+        n_triplet_contacts=int(i.size),
+        fraction_above_centre=float(np.mean(rise > 0)),
+        fraction_above_half_d=float(np.mean(rise > half_d)),
+        max_rise=float(rise.max()),
+    )
 
 
 def mutual_pairs(packing: Packing) -> np.ndarray:

@@ -8,6 +8,13 @@ frame into a `Packing` (`to_packing`, `read_packing`: base, floor, supporting tr
 `formats` re-exports all of them under the former single module's name.
 """
 
+from .analysis import AnalysisOptions as AnalysisOptions
+from .analysis import AnalysisResult as AnalysisResult
+from .analysis import ConfigAnalysis as ConfigAnalysis
+from .analysis import analyze_file as analyze_file
+from .base import BASE_RULES as BASE_RULES
+from .base import BaseChoice as BaseChoice
+from .base import choose_base as choose_base
 from .contacts import FORCE_NAMES as FORCE_NAMES
 from .contacts import read_contact_forces as read_contact_forces
 from .contacts import read_contact_list as read_contact_list
@@ -24,4 +31,8 @@ from .frame import FormatError as FormatError
 from .gsd import read_gsd as read_gsd
 from .gsd import write_gsd as write_gsd
 from .lammps import read_lammps_dump as read_lammps_dump
+from .outputs import OutputPathError as OutputPathError
+from .outputs import check_output_file as check_output_file
+from .outputs import prepare_output_folder as prepare_output_folder
+from .table import BASE_FLAG_NAMES as BASE_FLAG_NAMES
 from .table import read_csv as read_csv

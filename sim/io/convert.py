@@ -3,15 +3,18 @@ the supporting triplets (recorded or inferred from contacts) and the overlap che
 
 Choices (named parameters, documented defaults):
 
-- **Base** (``base``): ``"auto"`` (default) uses a base flag stored in the file (our own
-  GSD / extended XYZ; ``is_base`` column of a CSV) and otherwise ``"floor"``: the spheres
-  whose lowest point lies within ``base_tol`` (default 0.1 d) of the lowest point of
-  all spheres are the fixed base; ``"none"`` makes every sphere mobile; ``base_types``
-  selects base spheres by particle type instead.
+- **Base** (``base``, ``base_tol``, ``base_types``, ``base_column``): `sim.io.base`,
+  `choose_base`. ``"auto"`` (default) takes a base flag stored in the file, else a
+  particle type lying entirely at the bottom, else the spheres at the floor.
 - **Floor**: a flat floor at the lowest sphere bottom (``floor=True``), so mobile
   spheres reaching it through gaps of the base are held by it (``FLOOR``).
 - **Supports**: stored triplets are used when the file has them (and no contact list
   is given), else inferred (``infer=True`` forces inference, `sim.infer_supports`).
+- **Contact lists** must belong to the frame: a pair farther apart than
+  `MAX_CONTACT_GAP` diameters beyond contact is an error naming it; along a
+  non-periodic x or y, a pair spanning more than half the spheres' extent is a contact
+  across a periodic boundary the file did not state, and the error says to give the
+  box (with the box length that those contacts suggest).
 - **Overlaps** beyond ``overlap_tol`` (default 0.02, as a fraction of the pair's mean
   diameter) are an error naming the worst pair (by file ids) and the count.
 """
@@ -27,11 +30,15 @@ import numpy as np
 from ..bridges.triplets import TripletReport, infer_supports
 from ..observables import DEFAULT_CONTACT_TOL, contacts
 from ..packing import Packing
+from .base import choose_base
 from .contacts import read_contact_list
 from .dispatch import read_frame
 from .frame import ExternalFrame, FormatError
 
-__all__ = ["read_packing", "to_packing"]
+__all__ = ["MAX_CONTACT_GAP", "check_contact_pairs", "read_packing", "to_packing"]
+
+MAX_CONTACT_GAP = 0.5
+"""Largest gap (diameters) between the surfaces of a listed contact pair."""
 
 
 def to_packing(
@@ -43,6 +50,7 @@ def to_packing(
     base: str | np.ndarray = "auto",
     base_tol: float = 0.1,
     base_types: Sequence[Any] | None = None,
+    base_column: str | None = None,
     floor: bool = True,
     infer: bool | None = None,
     rule: str = "lowest",
@@ -64,24 +72,9 @@ def to_packing(
     n = frame.n
     bottom = frame.points[:, 2] - 0.5 * frame.diameters
     zfloor = float(bottom.min())
-    if isinstance(base, np.ndarray):
-        is_base = np.asarray(base, dtype=bool)
-        if is_base.shape != (n,):
-            raise ValueError(f"to_packing: base mask must have shape ({n},)")
-    elif base_types is not None:
-        if frame.types is None:
-            raise ValueError(f"{frame.path}: base_types given but the file has no types")
-        is_base = np.isin(frame.types, np.asarray(base_types, dtype=frame.types.dtype))
-    elif base == "auto" and frame.is_base is not None:
-        is_base = frame.is_base.copy()
-    elif base in ("auto", "floor"):
-        is_base = bottom <= zfloor + float(base_tol)
-    elif base == "none":
-        is_base = np.zeros(n, dtype=bool)
-    else:
-        raise ValueError(
-            f"to_packing: base must be 'auto', 'floor', 'none' or a mask, got {base!r}"
-        )
+    is_base = choose_base(
+        frame, base=base, base_tol=base_tol, base_types=base_types, base_column=base_column
+    ).mask
     have = frame.supports is not None
     if infer is None:
         infer = not have or contact_pairs is not None
@@ -97,6 +90,8 @@ def to_packing(
         diameters=frame.diameters,
     )
     _check_overlaps(pk, frame, overlap_tol)
+    if contact_pairs is not None:
+        check_contact_pairs(frame, contact_pairs)
     if not infer:
         return pk, None
     extra: dict[str, Any] = {}
@@ -123,6 +118,58 @@ def to_packing(
     )
 
 
+def check_contact_pairs(frame: ExternalFrame, contact_pairs: np.ndarray) -> None:
+    """Refuse a contact list that does not belong to `frame` (module docstring).
+
+    Along a non-periodic x or y, a pair whose centres are more than half the spheres'
+    extent apart (and more than two diameters) crosses a periodic boundary: `FormatError`
+    saying to pass the box, with the length those contacts suggest (file units). Any
+    other pair with a surface gap above `MAX_CONTACT_GAP` diameters is a `FormatError`
+    naming it (contacts of another frame, or a wrong box)."""
+    pairs = np.asarray(contact_pairs, dtype=np.int64).reshape(-1, 2)
+    if pairs.size == 0:
+        return
+    pts, diam = frame.points, frame.diameters
+    sig = 0.5 * (diam[pairs[:, 0]] + diam[pairs[:, 1]])
+    delta = pts[pairs[:, 1]] - pts[pairs[:, 0]]
+    box = frame.box
+    for k in (0, 1):
+        if frame.periodic[k]:
+            delta[:, k] -= box[k] * np.round(delta[:, k] / box[k])
+    extent = np.ptp(pts, axis=0)
+    unit = frame.length_unit
+    for k in (0, 1):
+        if frame.periodic[k]:
+            continue
+        span = np.abs(delta[:, k])
+        cross = (span > 0.5 * extent[k]) & (span > 2.0 * float(diam.max()))
+        if np.any(cross):
+            r = int(np.flatnonzero(cross)[0])
+            i, j = pairs[r]
+            perp = np.delete(delta[cross], k, axis=1)
+            along = np.sqrt(np.maximum(sig[cross] ** 2 - np.einsum("ij,ij->i", perp, perp), 0.0))
+            est = float(np.median(span[cross] + along)) * unit
+            ax = "xy"[k]
+            raise FormatError(
+                f"{frame.path}: {int(cross.sum())} contact pair(s) span more than half the "
+                f"packing along {ax}, which the file does not make periodic (e.g. "
+                f"{frame.describe(i)} and {frame.describe(j)}, {span[r] * unit:.6g} apart "
+                f"along {ax}): the packing is periodic; pass its box (--box Lx,Ly, or "
+                f"box=; these contacts suggest L{ax} ~ {est:.6g} in the file's units)"
+            )
+    dist = np.sqrt(np.einsum("ij,ij->i", delta, delta))
+    gap = dist - sig
+    far = gap > MAX_CONTACT_GAP * sig
+    if np.any(far):
+        r = int(np.argmax(gap))
+        i, j = pairs[r]
+        raise FormatError(
+            f"{frame.path}: contact between {frame.describe(i)} and {frame.describe(j)} has "
+            f"a gap of {gap[r]:.4g} d (> {MAX_CONTACT_GAP} d); {int(far.sum())} such pair(s): "
+            "contacts of another frame, or a wrong box?"
+        )
+
+
 def _check_overlaps(pk: Packing, frame: ExternalFrame, overlap_tol: float) -> None:
     overlap_tol = float(overlap_tol)
     if not overlap_tol >= 0:
@@ -139,10 +186,17 @@ def _check_overlaps(pk: Packing, frame: ExternalFrame, overlap_tol: float) -> No
         w = int(np.argmax(over))
         i, j = pairs[w]
         raise FormatError(
-            f"{frame.path}: particles {int(frame.ids[i])} and {int(frame.ids[j])} (file ids) "
-            f"overlap by {over[w]:.4g} of their diameter (> overlap_tol {overlap_tol}); "
+            f"{frame.path}: particles {int(frame.ids[i])} and {int(frame.ids[j])} (file ids"
+            f"{_lines_of(frame, i, j)}) overlap by {over[w]:.4g} of their diameter "
+            f"(> overlap_tol {overlap_tol}); "
             f"{int(bad.sum())} overlapping pair(s) in all"
         )
+
+
+def _lines_of(frame: ExternalFrame, i: int, j: int) -> str:
+    if frame.lines is None:
+        return ""
+    return f", lines {int(frame.lines[i])} and {int(frame.lines[j])}"
 
 
 def read_packing(

@@ -47,8 +47,12 @@ def read_frame(
     frame: int = -1,
     rescale: bool = True,
     box: Sequence[float] | None = None,
+    base_column: str | None = None,
 ) -> ExternalFrame:
-    """Read one frame with the reader for `format` (default: from the extension)."""
+    """Read one frame with the reader for `format` (default: from the extension).
+
+    `box` and `base_column` are for CSV tables (`read_csv`); other formats state their
+    box, and their per-particle columns are looked up by `sim.io.base.choose_base`."""
     fmt = format or detect_format(path)
     if fmt not in FORMATS:
         raise ValueError(f"format must be one of {FORMATS}, got {fmt!r}")
@@ -58,4 +62,4 @@ def read_frame(
         return read_gsd(path, frame=frame, rescale=rescale)
     if fmt == "extxyz":
         return read_extxyz(path, frame=frame, rescale=rescale)
-    return read_csv(path, box=box, rescale=rescale)
+    return read_csv(path, box=box, rescale=rescale, base_column=base_column)

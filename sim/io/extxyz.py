@@ -13,6 +13,7 @@ from .frame import (
     ExternalFrame,
     FormatError,
     _check_properties,
+    _check_unique_ids,
     _finish,
     _open_lines,
     _refuse_existing,
@@ -136,7 +137,9 @@ def read_extxyz(
     supports = column("supports").astype(np.int64) if "supports" in cols else None
     if supports is not None and supports.shape != (n, 3):
         raise FormatError(f"{path}:{i0 + 2}: 'supports' must have 3 columns")
+    line_no = np.arange(i0 + 3, i0 + 3 + n, dtype=np.int64)
     ids = column("id").astype(np.int64) if "id" in cols else np.arange(n, dtype=np.int64)
+    _check_unique_ids(path, ids, line_no)
     skip = {"pos", "radius", "diameter", "species", "is_base", "stable", "supports", "id"}
     props = {nm: column(nm) for nm in cols if nm not in skip and cols[nm][0] != "S"}
     own = "bridgestat_box" in kv
@@ -164,6 +167,7 @@ def read_extxyz(
         periodic,
         rescale and not own,
         ids=ids,
+        lines=line_no,
         types=species,
         is_base=is_base,
         stable=stable,

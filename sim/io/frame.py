@@ -54,10 +54,40 @@ class ExternalFrame:
     periodic: tuple[bool, bool] = (True, True)
     length_unit: float = 1.0
     info: dict[str, Any] = dataclasses.field(default_factory=dict)
+    lines: np.ndarray | None = None  # 1-based line of each particle in a text file
 
     @property
     def n(self) -> int:
         return int(self.points.shape[0])
+
+    def describe(self, i: int) -> str:
+        """Particle `i` (0-based, in frame order) as a user finds it in the file: its file
+        id and, for text files, its line."""
+        return _describe(self.ids, self.lines, i)
+
+
+def _describe(ids: np.ndarray, lines: np.ndarray | None, i: int) -> str:
+    where = f"particle id {int(ids[i])}"
+    return where if lines is None else f"{where} (line {int(lines[i])})"
+
+
+def _int_ids(path: str, values: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """A column of particle ids as int64; a non-integer id is an error naming its line."""
+    bad = values != np.round(values)
+    if np.any(bad):
+        r = int(np.flatnonzero(bad)[0])
+        raise FormatError(f"{path}:{int(lines[r])}: particle id {values[r]!r} is not an integer")
+    return values.astype(np.int64)
+
+
+def _check_unique_ids(path: str, ids: np.ndarray, lines: np.ndarray | None) -> None:
+    """Refuse duplicate particle ids, naming the id and both lines."""
+    order = np.argsort(ids, kind="stable")
+    dup = np.flatnonzero(ids[order][1:] == ids[order][:-1])
+    if dup.size:
+        a, b = order[dup[0]], order[dup[0] + 1]
+        at = "" if lines is None else f" (lines {int(lines[a])} and {int(lines[b])})"
+        raise FormatError(f"{path}: duplicate particle id {int(ids[a])}{at}")
 
 
 def _open_lines(path: str) -> list[str]:
@@ -124,14 +154,25 @@ def _finish(
     rescale: bool,
     **kw: Any,
 ) -> ExternalFrame:
-    """Shift to a box starting at 0 (effective boxes for non-periodic x/y), rescale."""
+    """Shift to a box starting at 0 (effective boxes for non-periodic x/y), rescale.
+
+    Errors name the particle by its file id (``kw["ids"]``) and, when ``kw["lines"]`` is
+    given, its line."""
+    ids, lines = kw["ids"], kw.get("lines")
     if points.shape[0] == 0:
         raise FormatError(f"{path}: no particles")
-    if not np.all(np.isfinite(points)):
-        raise FormatError(f"{path}: positions contain NaN or inf")
+    bad = ~np.all(np.isfinite(points), axis=1)
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise FormatError(
+            f"{path}: {_describe(ids, lines, i)} has a non-finite position "
+            f"{np.asarray(points[i]).tolist()} ({int(bad.sum())} such particle(s))"
+        )
     if not np.all(np.isfinite(diam)) or np.any(diam <= 0):
         i = int(np.flatnonzero(~(np.isfinite(diam) & (diam > 0)))[0])
-        raise FormatError(f"{path}: particle {i} has a non-positive diameter {diam[i]}")
+        raise FormatError(
+            f"{path}: {_describe(ids, lines, i)} has a non-positive diameter {diam[i]}"
+        )
     pts = np.array(points, dtype=np.float64)
     dmax = float(diam.max())
     box = np.zeros(6)
@@ -181,3 +222,53 @@ def _check_properties(
 def _refuse_existing(path: str, overwrite: bool) -> None:
     if os.path.exists(path) and not overwrite:
         raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+
+
+_BOX_WORD = re.compile(r"#\s*box\b\s*[:=]?\s*(.*)$", re.IGNORECASE)
+_BOX_KEYS = re.compile(r"\bL([xyz])\s*[:=]\s*([-+0-9.eE]+)", re.IGNORECASE)
+
+
+def parse_box_comment(path: str, line_no: int, text: str) -> list[float] | None:
+    """The periodic box ``[Lx, Ly(, Lz)]`` stated by a comment line, or None.
+
+    Accepted: ``# box: Lx Ly Lz``, ``# box Lx Ly``, ``# box = Lx, Ly, Lz`` and
+    ``# Lx=.. Ly=.. (Lz=..)`` (any order, case-insensitive). A comment that starts like a
+    box but does not give two or three positive lengths is a `FormatError` naming the
+    line."""
+    s = text.strip()
+    if not s.startswith("#"):
+        return None
+    m = _BOX_WORD.match(s)
+    if m:
+        try:
+            vals = [float(t) for t in m.group(1).replace(",", " ").split()]
+        except ValueError:
+            raise FormatError(f"{path}:{line_no}: malformed box comment {s!r}") from None
+    else:
+        keys = {k.lower(): v for k, v in _BOX_KEYS.findall(s)}
+        if not keys:
+            return None
+        if "x" not in keys or "y" not in keys:
+            raise FormatError(f"{path}:{line_no}: box comment {s!r} needs both Lx and Ly")
+        try:
+            vals = [float(keys["x"]), float(keys["y"])]
+            if "z" in keys:
+                vals.append(float(keys["z"]))
+        except ValueError:
+            raise FormatError(f"{path}:{line_no}: malformed box comment {s!r}") from None
+    if len(vals) not in (2, 3) or not all(np.isfinite(v) and v > 0 for v in vals[:2]):
+        raise FormatError(
+            f"{path}:{line_no}: box comment {s!r} must give Lx Ly [Lz] (positive lengths)"
+        )
+    return vals
+
+
+def box_from_comments(path: str | os.PathLike[str]) -> tuple[list[float], int] | None:
+    """The first box comment of a text file (`parse_box_comment`) and its line, or None."""
+    path = os.fspath(path)
+    for k, ln in enumerate(_open_lines(path)):
+        if ln.lstrip().startswith("#"):
+            box = parse_box_comment(path, k + 1, ln)
+            if box is not None:
+                return box, k + 1
+    return None

@@ -8,7 +8,15 @@ from typing import Any
 
 import numpy as np
 
-from .frame import ExternalFrame, FormatError, _finish, _floats, _open_lines
+from .frame import (
+    ExternalFrame,
+    FormatError,
+    _check_unique_ids,
+    _finish,
+    _floats,
+    _int_ids,
+    _open_lines,
+)
 
 __all__ = ["read_lammps_dump"]
 
@@ -129,9 +137,9 @@ def read_lammps_dump(
         diam = data[:, col["diameter"]].copy()
     else:
         diam = np.full(count, float(diameter))
-    ids = data[:, col["id"]].astype(np.int64) if "id" in col else np.arange(1, count + 1)
-    if "id" in col and np.unique(ids).shape[0] != count:
-        raise FormatError(f"{path}:{header_line}: duplicate atom ids")
+    line_no = np.arange(i + 2, i + 2 + count, dtype=np.int64)
+    ids = _int_ids(path, data[:, col["id"]], line_no) if "id" in col else np.arange(1, count + 1)
+    _check_unique_ids(path, ids, line_no)
     order = np.argsort(ids, kind="stable")
     types = data[order, col["type"]].astype(np.int64) if "type" in col else None
     used = {"id", "type", "radius", "diameter"} | {
@@ -149,6 +157,7 @@ def read_lammps_dump(
         periodic,
         rescale,
         ids=ids[order],
+        lines=line_no[order],
         types=types,
         properties=props,
         info={"format": "lammps-dump", "timestep": box["timestep"], "frames": len(starts)},

@@ -27,13 +27,10 @@ import json
 import math
 import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 HELP = "Identify bridges in a packing (own runs or other codes) and write tables"
-
-_RUN_EXT = (".h5", ".hdf5", ".npz")
 
 
 def _pair(text: str) -> list[str]:
@@ -117,6 +114,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--base-types", default=None, help="particle types forming the base (T1,T2)"
     )
     parser.add_argument(
+        "--base-column",
+        default=None,
+        metavar="NAME",
+        help="per-particle 0/1 column marking the base (default: detected by name, "
+        "is_base, fixed, base, frozen, is_fixed)",
+    )
+    parser.add_argument(
         "--force-column",
         default=None,
         metavar="NAME",
@@ -171,231 +175,79 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def _coordination(packing: Any, pairs: Any) -> tuple[float, str]:
-    """Z over the bulk slab when there is one, else over all mobile spheres."""
-    import numpy as np
+def options_from_args(args: argparse.Namespace) -> Any:
+    """The `sim.io.AnalysisOptions` of the command line (validated there)."""
+    from sim.io import AnalysisOptions
 
-    import sim
-
-    cnt = np.bincount(pairs.ravel(), minlength=packing.n) if pairs.size else np.zeros(packing.n)
-    try:
-        mask = sim.bulk_mask(packing)
-        where = "bulk slab (sim.bulk_slab)"
-    except ValueError:
-        mask = ~packing.is_base
-        where = "all mobile spheres (no bulk slab)"
-    if not mask.any():
-        return float("nan"), where
-    return float(cnt[mask].mean()), where
-
-
-def _analyse(packing: Any, args: argparse.Namespace, pairs: Any, report: Any) -> tuple[Any, dict]:
-    import sim
-
-    cat = sim.find_bridges(
-        packing,
+    base_types = None
+    if args.base_types is not None:
+        base_types = tuple(v.strip() for v in args.base_types.split(","))
+    return AnalysisOptions(
+        format=args.format,
+        frame=args.frame,
+        rescale=not args.no_rescale,
+        box=None if args.box is None else tuple(args.box),
+        contacts=args.contacts,
+        contact_columns=None if args.contact_columns is None else tuple(args.contact_columns),
+        force_column=args.force_column,
+        contact_tol=args.contact_tol,
+        base=args.base,
+        base_tol=args.base_tol,
+        base_types=base_types,
+        base_column=args.base_column,
+        infer=args.infer,
+        rule=args.rule,
+        rule_seed=args.rule_seed,
+        max_rise=args.max_rise,
+        overlap_tol=args.overlap_tol,
         axis_rule=args.axis_rule,
         max_edge=args.max_edge,
         normal_weight=args.normal_weight,
-        end_to_end_rule=args.end_to_end,
+        end_to_end=args.end_to_end,
         floor_rule=args.floor_rule,
     )
-    summ = cat.summary()
-    if pairs is None:
-        pairs = sim.contacts(packing, tol=args.contact_tol)
-    z, where = _coordination(packing, pairs)
-    summ["Z"] = z
-    summ["Z_over"] = where
-    summ["contact_tol"] = args.contact_tol
-    summ["n_contacts"] = int(pairs.shape[0])
-    if report is not None:
-        summ["triplets"] = "inferred"
-        summ["triplet_inference"] = report.to_dict()
-        summ["n_without_triplet"] = report.n_no_triplet
-    else:
-        summ["triplets"] = "recorded"
-        summ["n_without_triplet"] = packing.n_unstable
-    return cat, summ
 
 
-def _load_stored(path: Path, fmt: str | None) -> tuple[list[Any], Any]:
-    """Configurations of a run file (with the Run) or a saved Packing."""
-    import sim
-
-    try:
-        run = sim.load_run(path)
-        return list(range(len(run))), run
-    except Exception as exc_run:  # noqa: BLE001 - fall back to a saved Packing
-        try:
-            return [sim.Packing.load(path)], None
-        except Exception as exc_pk:  # noqa: BLE001
-            raise ValueError(
-                f"{path}: neither a run file ({exc_run}) nor a saved packing ({exc_pk})"
-            ) from None
+def _fail(message: object) -> int:
+    print(f"bridgestat analyze: {message}", file=sys.stderr)
+    return 2
 
 
 def run(args: argparse.Namespace) -> int:
-    import pandas as pd
-    from tqdm import tqdm
-
-    import sim
+    import sim.io
 
     src = Path(args.file)
-    out = Path(args.out)
-    targets = [out / "bridges.csv", out / "summary.json"]
-    if not src.exists():
-        print(f"bridgestat analyze: {src}: no such file", file=sys.stderr)
-        return 2
-    existing = [str(t) for t in targets if t.exists()]
-    if existing and not args.force:
-        print(
-            f"bridgestat analyze: {', '.join(existing)} exist(s); pass --force to overwrite",
-            file=sys.stderr,
-        )
-        return 2
-    fmt = args.format
-    stored = fmt == "run" or (fmt is None and src.suffix.lower() in _RUN_EXT)
-    tri_kw: dict[str, Any] = dict(
-        contact_tol=args.contact_tol, rule=args.rule, max_rise=args.max_rise
-    )
-    t0 = time.perf_counter()
-    per_config: list[dict] = []
-    tables = []
     try:
-        if stored:
-            items, runobj = _load_stored(src, fmt)
-            it = tqdm(items, desc="analyze", unit="config", disable=len(items) < 2)
-            for k, item in enumerate(it):
-                pk = runobj[item] if runobj is not None else item
-                report = None
-                if args.infer:
-                    seed_kw = {"seed": args.rule_seed} if args.rule == "random" else {}
-                    pk, report = sim.infer_supports(pk, **tri_kw, **seed_kw)
-                cat, summ = _analyse(pk, args, None, report)
-                if runobj is not None:
-                    summ["config"] = k
-                    summ["phi_stored"] = float(runobj.phi[k])
-                    summ["Z_stored"] = float(runobj.Z[k])
-                t = cat.table.copy()
-                t.insert(0, "config", k)
-                tables.append(t)
-                per_config.append(summ)
-        else:
-            if args.contact_columns is not None and args.contacts is None:
-                raise ValueError("--contact-columns needs --contacts")
-            if args.force_column is not None and args.contacts is None:
-                raise ValueError("--force-column needs --contacts")
-            frame = sim.read_frame(
-                src, format=fmt, frame=args.frame, rescale=not args.no_rescale, box=args.box
-            )
-            pairs = forces = None
-            if args.contacts is not None:
-                pairs, forces = sim.io.read_contact_list(
-                    args.contacts,
-                    ids=frame.ids,
-                    columns=args.contact_columns,
-                    force_column=args.force_column,
-                    forces=True if args.force_column is not None else None,
-                )
-            base_types = None
-            if args.base_types is not None:
-                raw = [v.strip() for v in args.base_types.split(",")]
-                if frame.types is not None and frame.types.dtype.kind in "iu":
-                    base_types = [int(v) for v in raw]
-                else:
-                    base_types = raw
-            pk, report = sim.to_packing(
-                frame,
-                contact_pairs=pairs,
-                contact_forces=forces,
-                base=args.base,
-                base_tol=args.base_tol,
-                base_types=base_types,
-                infer=True if args.infer else None,
-                overlap_tol=args.overlap_tol,
-                seed=args.rule_seed,
-                **tri_kw,
-            )
-            cat, summ = _analyse(pk, args, pairs, report)
-            summ["source"] = {
-                "path": str(src),
-                "format": frame.info.get("format"),
-                "length_unit": frame.length_unit,
-                "periodic_xy": list(frame.periodic),
-                "contacts_file": args.contacts,
-                "contact_forces": forces is not None,
-            }
-            tables.append(cat.table)
-            per_config.append(summ)
+        options = options_from_args(args)
+    except ValueError as exc:
+        return _fail(exc)
+    if not src.exists():
+        return _fail(f"{src}: no such file")
+    names = ("bridges.csv", "summary.json")
+    try:
+        folder = sim.io.prepare_output_folder(args.out, names, force=args.force)
+    except ValueError as exc:
+        return _fail(exc)
+    try:
+        result = sim.io.analyze_file(src, options, progress=True)
     except (ValueError, FileNotFoundError, OSError) as exc:
-        print(f"bridgestat analyze: {exc}", file=sys.stderr)
-        return 2
-    elapsed = time.perf_counter() - t0
-    table = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()
-    if len(per_config) == 1 and not (stored and per_config[0].get("config") is not None):
-        summary = per_config[0]
-    else:
-        summary = _aggregate(per_config, table)
-    summary["elapsed_s"] = elapsed
-    out.mkdir(parents=True, exist_ok=True)
+        folder.discard()
+        return _fail(exc)
+    out = folder.path
+    targets = [out / n for n in names]
+    summary = result.summary
     csv_tmp = out / ".bridges.csv.tmp"
     js_tmp = out / ".summary.json.tmp"
-    table.to_csv(csv_tmp, index=False)
+    result.table.to_csv(csv_tmp, index=False)
     with open(js_tmp, "w", encoding="utf-8") as fh:
         json.dump(_jsonable(summary), fh, indent=2, sort_keys=False)
         fh.write("\n")
     os.replace(csv_tmp, targets[0])
     os.replace(js_tmp, targets[1])
+    base = f", base {summary['n_base']} ({summary['base_rule']})" if "base_rule" in summary else ""
     print(
-        f"bridgestat analyze: {summary['n_spheres']} spheres, {summary['n_bridges']} bridges, "
-        f"fraction in bridges {summary['fraction_in_bridges']:.3f}, linear fraction "
+        f"bridgestat analyze: {summary['n_spheres']} spheres{base}, {summary['n_bridges']} "
+        f"bridges, fraction in bridges {summary['fraction_in_bridges']:.3f}, linear fraction "
         f"{summary['linear_fraction']:.3f}, Z {summary['Z']:.3f} -> {targets[0]}, {targets[1]}"
     )
     return 0
-
-
-def _aggregate(per: list[dict], table: Any) -> dict:
-    """Pooled counts and per-configuration means (standard error over configurations)."""
-    import numpy as np
-
-    def arr(key: str) -> Any:
-        return np.array([p[key] for p in per], dtype=float)
-
-    def mean_se(key: str) -> tuple[float, float]:
-        a = arr(key)
-        a = a[np.isfinite(a)]
-        if a.size == 0:
-            return float("nan"), float("nan")
-        se = float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else float("nan")
-        return float(a.mean()), se
-
-    nb = len(table)
-    lin = table["linear"].to_numpy(bool) if nb else np.zeros(0, bool)
-    pth = table["path_like"].to_numpy(bool) if nb else np.zeros(0, bool)
-
-    def counts(col: str, sel: Any = None) -> dict[str, int]:
-        if not nb:
-            return {}
-        s = table[col] if sel is None else table.loc[sel, col]
-        vc = s.value_counts().sort_index()
-        return {str(int(k)): int(v) for k, v in vc.items()}
-
-    f_mean, f_se = mean_se("fraction_in_bridges")
-    z_mean, z_se = mean_se("Z")
-    return {
-        "n_configs": len(per),
-        "n_spheres": int(arr("n_spheres").sum()),
-        "n_spheres_per_config": float(arr("n_spheres").mean()),
-        "n_bridges": nb,
-        "fraction_in_bridges": f_mean,
-        "fraction_in_bridges_se": f_se,
-        "linear_fraction": float(lin.mean()) if nb else float("nan"),
-        "n_linear_path_disagree": int((lin != pth).sum()),
-        "Z": z_mean,
-        "Z_se": z_se,
-        "n_without_triplet": int(arr("n_without_triplet").sum()),
-        "counts_by_n": counts("n"),
-        "linear_counts_by_n": counts("n", table["linear"] if nb else None),
-        "n_base_distribution": counts("n_base"),
-        "per_config": per,
-    }

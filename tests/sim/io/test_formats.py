@@ -166,7 +166,9 @@ def test_errors_name_the_problem(tmp_path, bridge_packing):
     pts[2] = pts[3] + [0.3, 0.0, 0.0]
     ov = tmp_path / "ov.dump"
     write_lammps_dump(ov, p.replace(points=pts), ids=ids, frames=1)
-    with pytest.raises(FormatError, match=r"particles 3 and 4 \(file ids\) overlap by 0\.7"):
+    with pytest.raises(
+        FormatError, match=r"particles 3 and 4 \(file ids, lines \d+ and \d+\) overlap by 0\.7"
+    ):
         to_packing(read_frame(ov))
     to_packing(read_frame(ov), overlap_tol=0.8)  # tolerated when asked
     # a frame that does not exist
