@@ -64,7 +64,7 @@ def _flag(frame: ExternalFrame, name: str, values: np.ndarray) -> np.ndarray:
         i = int(np.flatnonzero(bad)[0])
         raise FormatError(
             f"{frame.path}: base flag column {name!r} must be 0 or 1; {frame.describe(i)} "
-            f"has {v[i]!r}"
+            f"has {float(v[i])!r}"
         )
     return v == 1
 

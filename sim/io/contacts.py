@@ -280,6 +280,6 @@ def read_contact_list(
         r0 = int(first[inverse[r]])
         raise FormatError(
             f"{path}:{int(rows[r])}: contact {ids[idx[r]].tolist()} (file ids) is listed again "
-            f"with force {f[r]!r}, line {int(rows[r0])} gives {f[r0]!r}"
+            f"with force {float(f[r])!r}, line {int(rows[r0])} gives {float(f[r0])!r}"
         )
     return pairs.astype(np.int64), out

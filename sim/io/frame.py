@@ -76,7 +76,9 @@ def _int_ids(path: str, values: np.ndarray, lines: np.ndarray) -> np.ndarray:
     bad = values != np.round(values)
     if np.any(bad):
         r = int(np.flatnonzero(bad)[0])
-        raise FormatError(f"{path}:{int(lines[r])}: particle id {values[r]!r} is not an integer")
+        raise FormatError(
+            f"{path}:{int(lines[r])}: particle id {float(values[r])!r} is not an integer"
+        )
     return values.astype(np.int64)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +39,7 @@ def read_gsd(
             if not -nf <= frame < nf:
                 raise FormatError(f"{path}: frame {frame} requested, the file has {nf} frame(s)")
             f = traj[frame]
+            index = frame % nf
     except FormatError:
         raise
     except Exception as exc:  # gsd raises RuntimeError/OSError on corrupt files
@@ -66,6 +68,7 @@ def read_gsd(
         is_base = np.array(log[f"{_GSD_PREFIX}is_base"]).astype(bool)
         stable = np.array(log[f"{_GSD_PREFIX}stable"]).astype(bool)
         supports = np.array(log[f"{_GSD_PREFIX}supports"], dtype=np.int64).reshape(n, 3)
+        _check_copies(path, index, f, pts, box, diam, is_base)
     elif "base" in tnames:
         is_base = types == tnames.index("base")
     props = {
@@ -93,6 +96,67 @@ def read_gsd(
         fr.box = box.copy()
         fr.points = pts.copy()
     return fr
+
+
+def _check_copies(
+    path: str,
+    index: int,
+    f: Any,
+    pts: np.ndarray,
+    box: np.ndarray,
+    diam: np.ndarray,
+    is_base: np.ndarray,
+) -> None:
+    """Our files hold two copies of the configuration: the standard float32 fields that
+    OVITO and HOOMD read and edit, and the float64 copy that `read_gsd` returns. Refuse
+    the frame when they disagree beyond float32 rounding (one unit in the last place of
+    the float32 value), e.g. a standard position edited or set to NaN, naming the frame
+    and the particle (GSD particle index)."""
+    n = int(f.particles.N)
+    where = f"{path}: frame {index}"
+    if pts.shape != (n, 3) or diam.shape != (n,) or is_base.shape != (n,):
+        raise FormatError(
+            f"{where}: the float64 copy holds {pts.shape[0]} particles, the standard fields {n}"
+        )
+    box_h = np.array(f.configuration.box, dtype=np.float64)
+    b32 = box[:2].astype(np.float32).astype(np.float64)
+    if not np.all(np.abs(box_h[:2] - b32) <= np.spacing(b32.astype(np.float32))):
+        raise FormatError(
+            f"{where}: configuration/box {box_h[:2].tolist()} disagrees with the stored box "
+            f"{box[:2].tolist()}"
+        )
+    expected = np.array(pts, dtype=np.float64)  # as write_gsd computes it
+    expected[:, 0] = np.mod(expected[:, 0], box[0])
+    expected[:, 1] = np.mod(expected[:, 1], box[1])
+    expected -= np.array([0.5 * box[0], 0.5 * box[1], 0.0])
+    got = np.array(f.particles.position, dtype=np.float64).reshape(n, 3)
+    dev = got - expected
+    dev[:, :2] -= box[:2] * np.round(dev[:, :2] / box[:2])  # the same point, another image
+    ulp = np.spacing(np.abs(expected).astype(np.float32)).astype(np.float64)
+    bad = ~np.all(np.abs(dev) <= ulp, axis=1)
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise FormatError(
+            f"{where}: particles/position of particle {i} (GSD index) is {got[i].tolist()}, "
+            f"the float64 copy gives {expected[i].tolist()} ({int(bad.sum())} particle(s) "
+            "disagree): the standard field was edited or damaged"
+        )
+    d32 = np.array(f.particles.diameter, dtype=np.float64).reshape(n)
+    bad = ~(np.abs(d32 - diam) <= np.spacing(diam.astype(np.float32)))
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise FormatError(
+            f"{where}: particles/diameter of particle {i} (GSD index) is {d32[i]}, the "
+            f"float64 copy gives {diam[i]}"
+        )
+    typeid = np.array(f.particles.typeid, dtype=np.int64).reshape(n)
+    bad = typeid != is_base.astype(np.int64)
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise FormatError(
+            f"{where}: particles/typeid of particle {i} (GSD index) is {typeid[i]}, but the "
+            f"stored base flag says {'base' if is_base[i] else 'mobile'}"
+        )
 
 
 def write_gsd(

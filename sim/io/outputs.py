@@ -53,14 +53,20 @@ def _parent_folder(path: Path, what: str) -> Path:
 
 
 def check_output_file(
-    path: str | os.PathLike[str], *, force: bool = False, what: str = "--out"
+    path: str | os.PathLike[str],
+    *,
+    force: bool = False,
+    what: str = "--out",
+    force_hint: str | None = "pass --force to overwrite",
 ) -> Path:
-    """Check that `path` can be written as a file (module docstring); returns it."""
+    """Check that `path` can be written as a file (module docstring); returns it.
+    `force_hint` ends the message for an existing file (None: no way to overwrite)."""
     path = Path(path)
     if path.is_dir():
         raise OutputPathError(f"{what} {path} is a folder; give a file name")
     if path.exists() and not force:
-        raise OutputPathError(f"{what} {path} exists; nothing is overwritten (pass --force)")
+        hint = f" ({force_hint})" if force_hint else ""
+        raise OutputPathError(f"{what} {path} exists; nothing is overwritten{hint}")
     _probe(_parent_folder(path, f"{what} {path}"), f"{what} {path}")
     return path
 

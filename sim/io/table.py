@@ -103,7 +103,7 @@ def read_csv(
         if np.any(bad):
             r = int(np.flatnonzero(bad)[0])
             raise FormatError(
-                f"{path}:{int(line_no[r])}: base flag {flag!r} must be 0 or 1, got {v[r]!r}"
+                f"{path}:{int(line_no[r])}: base flag {flag!r} must be 0 or 1, got {float(v[r])!r}"
             )
         is_base = v == 1
     types = data[:, col["type"]].astype(np.int64) if "type" in col else None

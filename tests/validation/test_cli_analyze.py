@@ -144,5 +144,142 @@ def test_analyze_reads_contact_forces_and_rule_seed(tmp_path, monkeypatch):
     assert main(argv2) == 0
     np.testing.assert_array_equal(seen["contact_forces"], 2.0 + np.arange(len(pairs)))
     assert "seed" not in seen
+    from sim.bridges.triplets import TRIPLET_RULES
+
+    if "random" in TRIPLET_RULES:
+        assert main([*argv, "--force", "--rule", "random", "--rule-seed", "5"]) == 0
+        assert seen["seed"] == 5 and seen["rule"] == "random"
     assert main([*argv, "--force", "--force-column", "nope"]) == 2
     assert main(["analyze", str(dump), "--force-column", "fn", "--out", str(out)]) == 2
+
+
+def _yade_files(tmp_path, p, *, contacts_box=None):
+    """Yade-style CSV (metres, `fixed` = 1 for the base) and a contact table with forces."""
+    ids = 500 + np.arange(p.n)
+    pts = p.wrapped_points() * 1e-3  # d = 1 mm
+    rows = ["id,x,y,z,radius,fixed"] + [
+        f"{ids[i]},{float(pts[i, 0])!r},{float(pts[i, 1])!r},{float(pts[i, 2])!r},0.0005,"
+        f"{int(p.is_base[i])}"
+        for i in range(p.n)
+    ]
+    spheres = tmp_path / "spheres.csv"
+    spheres.write_text("\n".join(rows) + "\n")
+    pairs = sim.contacts(p, tol=1e-6)
+    head = [] if contacts_box is None else [contacts_box]
+    crow = [f"{ids[a]},{ids[b]},{0.1 + 0.001 * k:.4f}" for k, (a, b) in enumerate(pairs)]
+    contacts = tmp_path / "contacts.csv"
+    contacts.write_text("\n".join([*head, "id1,id2,force_x", *crow]) + "\n")
+    return spheres, contacts
+
+
+@pytest.fixture(scope="module")
+def restructured():
+    p = sim.deposit(200, lx=6.0, ly=6.0, seed=21)
+    return sim.restructure(p, seed=22)
+
+
+def test_analyze_yade_csv(tmp_path, capsys, restructured):
+    p = restructured
+    truth = sim.find_bridges(p).summary()["fraction_in_bridges"]
+    spheres, contacts = _yade_files(tmp_path, p)
+    out = tmp_path / "res"
+    argv = ["analyze", str(spheres), "--contacts", str(contacts), "--out", str(out)]
+    assert main(argv) == 2  # periodic contacts, but no box: refused, not 363 spheres lost
+    err = capsys.readouterr().err
+    assert "pass its box (--box" in err and "Lx ~ 0.006" in err and "Traceback" not in err
+    assert not out.exists()
+    assert main([*argv, "--box", "0.006,0.006"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["base_rule"] == "flag column" and s["base_detail"] == "column 'fixed'"
+    assert s["n_base"] == int(p.is_base.sum()) and s["source"]["box_from"] == "option"
+    assert s["contacts_from"] == str(contacts) and s["n_without_triplet"] <= 2
+    assert abs(s["fraction_in_bridges"] - truth) < 0.05  # inferred against recorded
+    heights = s["support_heights"]
+    assert 0 < heights["fraction_above_half_d"] < heights["fraction_above_centre"] < 0.5
+    # the box from a comment of the contact file
+    spheres, contacts = _yade_files(tmp_path, p, contacts_box="# Lx=0.006 Ly=0.006")
+    assert main([*argv, "--force"]) == 0
+    s2 = json.loads((out / "summary.json").read_text())
+    assert s2["source"]["box_from"] == f"{contacts}:1"
+    assert s2["fraction_in_bridges"] == s["fraction_in_bridges"]
+    # distances instead of a contact file
+    assert (
+        main(
+            [
+                "analyze",
+                str(spheres),
+                "--box",
+                "0.006,0.006",
+                "--out",
+                str(out),
+                "--force",
+                "--contact-tol",
+                "1e-5",
+            ]
+        )
+        == 0
+    )
+    s3 = json.loads((out / "summary.json").read_text())
+    assert s3["contacts_from"] == "distances (tol=1e-05)"
+
+
+def test_analyze_dump_with_base_type(tmp_path):
+    p = sim.deposit(120, lx=5.0, ly=5.0, seed=5)
+    assert ((~p.is_base) & (p.points[:, 2] < 0.6)).sum() == 2  # mobile spheres in gaps
+    dump = tmp_path / "pour.dump"
+    write_lammps_dump(dump, p, ids=1 + np.arange(p.n), frames=1)
+    out = tmp_path / "res"
+    assert main(["analyze", str(dump), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["base_rule"] == "types" and s["n_base"] == 16 and s["n_mobile"] == 120
+    assert main(["analyze", str(dump), "--out", str(out), "--force", "--base", "floor"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["base_rule"] == "floor" and s["n_base"] == 18
+
+
+@pytest.mark.parametrize(
+    "extra,message",
+    [
+        (["--base-tol", "-1"], "base_tol must be a finite"),
+        (["--base-types", "99"], r"base type(s) [99] absent from the file (types present: 1, 2)"),
+        (["--base-types", "1,2"], "are every sphere"),
+        (["--base-column", "fixed"], "no base column 'fixed'"),
+        (["--contact-tol", "nan"], "contact_tol must be a finite number"),
+        (["--base-types", "2", "--base-column", "x"], "exclusive"),
+    ],
+)
+def test_analyze_refuses_bad_base_options(tmp_path, capsys, extra, message):
+    p = _two_bridges()
+    dump = tmp_path / "pour.dump"
+    write_lammps_dump(dump, p, ids=1 + np.arange(p.n), frames=1)
+    out = tmp_path / "res"
+    assert main(["analyze", str(dump), "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_analyze_checks_outputs_before_work(tmp_path, capsys, monkeypatch):
+    import sim.io
+
+    def never(*a, **k):  # the analysis must not start
+        raise AssertionError("analysis ran before the output check")
+
+    monkeypatch.setattr(sim.io, "analyze_file", never)
+    p = _two_bridges()
+    dump = tmp_path / "pour.dump"
+    write_lammps_dump(dump, p, ids=1 + np.arange(p.n), frames=1)
+    afile = tmp_path / "a_file"
+    afile.write_text("x")
+    cases = [
+        ("/proc/x", "cannot create the folder"),
+        (str(afile), "is a file; an output folder is expected"),
+        (str(tmp_path / "missing" / "res"), "does not exist"),
+        (str(afile / "res"), "is a file, not a folder"),
+    ]
+    for out, message in cases:
+        assert main(["analyze", str(dump), "--out", out]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err, (out, err)
+    assert not (tmp_path / "missing").exists()
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["a_file", "pour.dump"]
