@@ -8,7 +8,7 @@ The package is organised in rooms, each owning one concern:
   restructuring cycle, invariants);
 - `sim.chains`: steady-state chains, calibration, ensembles and the HDF5 run file;
 - `sim.bridges`: supporting-triplet inference, bridge identification and geometry;
-- `sim.io`: readers and writers of other codes' files.
+- `sim.io`: readers and writers of other codes' files, and the bridge analysis of a file.
 
 Rooms import the shared modules and rooms below them (chains -> engine; io -> bridges),
 never the package `sim` itself. Public API (explicit re-exports only).

@@ -3,9 +3,12 @@
 One module per format: `lammps` (LAMMPS/LIGGGHTS text dumps), `contacts` (contact lists:
 LAMMPS local dumps and tables, with normal forces), `gsd` (HOOMD/OVITO GSD), `extxyz`
 (extended XYZ), `table` (CSV). `frame` holds the `ExternalFrame` every reader returns,
-`dispatch` picks the reader from the extension (`read_frame`), and `convert` turns a
-frame into a `Packing` (`to_packing`, `read_packing`: base, floor, supporting triplets).
-`formats` re-exports all of them under the former single module's name.
+`dispatch` picks the reader from the extension (`read_frame`), `base` chooses the base
+spheres by a stated rule (`choose_base`), and `convert` turns a frame into a `Packing`
+(`to_packing`, `read_packing`: base, floor, contact checks, supporting triplets).
+`analysis` is the bridge analysis of a whole file or run (`analyze_file`, what
+`bridgestat analyze` writes) and `outputs` checks output paths before any work.
+`formats` re-exports the readers and writers under the former single module's name.
 """
 
 from .analysis import AnalysisOptions as AnalysisOptions

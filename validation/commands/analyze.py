@@ -9,15 +9,20 @@ extension unless --format is given), or every configuration of a stored run (HDF
 file of `bridgestat simulate`, `sim.load_run`; or a single saved `sim.Packing`).
 Packings from other codes have no deposition history: each sphere's supporting triplet
 is inferred from its contacts (`sim.infer_supports`: contacts from --contacts, a LAMMPS
-local dump or a two-column table of particle ids, or from distances within
---contact-tol; the stable candidate triplet chosen by --rule). Stored runs and files
-written by bridgestat keep their recorded triplets unless --infer is given.
+local dump or a table of particle ids, with normal forces from --force-column or a
+column named fn/force/...; or from distances within --contact-tol; the stable candidate
+triplet chosen by --rule). The base is a flag column of the file (or --base-column),
+else a particle type lying entirely at the bottom, else the spheres at the floor
+(`sim.io.base`; --base, --base-types decide instead). Stored runs and files written by
+bridgestat keep their recorded triplets unless --infer is given.
 
-Writes DIR/bridges.csv (one row per bridge, `sim.BridgeCatalogue.table`; a `config`
-column for runs) and DIR/summary.json (n_spheres, n_bridges, fraction_in_bridges,
-linear_fraction, Z, spheres without a triplet, counts by size, ...; for runs an
-aggregate over configurations plus one entry per configuration). Existing outputs are
-never overwritten unless --force is given.
+The work is `sim.io.analyze_file` with the `sim.io.AnalysisOptions` built from the
+flags. Writes DIR/bridges.csv (one row per bridge, `sim.BridgeCatalogue.table`; a
+`config` column for runs) and DIR/summary.json (n_spheres, n_bridges,
+fraction_in_bridges, linear_fraction, Z, spheres without a triplet, counts by size,
+base_rule, n_base, contacts_from, support_heights, ...; for runs an aggregate over
+configurations plus one entry per configuration). The output folder is checked before
+any work; existing outputs are never overwritten unless --force is given.
 """
 
 from __future__ import annotations
