@@ -233,8 +233,10 @@ def support_heights(packing: Packing) -> SupportHeights:
     half the pair's mean diameter (rise > (d_i + d_j)/4), and the largest rise. Of two
     mutually stabilised spheres one supports the other from above, so some rises are
     positive in any packing; a triplet rule that reaches far shows as a large fraction
-    above 0.5 d (restructured simulator packings: 34 % above the centre, ~10 % above
-    0.66 d, `sim.infer_supports`).
+    above 0.5 d. On a restructured simulator packing (600 mobile spheres, 3 cycles) the
+    recorded triplets give 28 % above the centre and 11 % above 0.5 d; triplets inferred
+    by `sim.infer_supports` give 25 % / 8 % (rule ``"lowest"``), 41 % / 16 %
+    (``"largest_area"``) and 43 % / 23 % (``"most_central"``).
     """
     sup = packing.supports
     i = np.repeat(np.arange(packing.n), 3)

@@ -238,6 +238,9 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError, OSError) as exc:
         folder.discard()
         return _fail(exc)
+    except BaseException:  # interrupted or a bug: leave no empty folder behind
+        folder.discard()
+        raise
     out = folder.path
     targets = [out / n for n in names]
     summary = result.summary

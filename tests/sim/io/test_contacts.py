@@ -101,6 +101,29 @@ def test_forces_reach_infer_supports(monkeypatch):
         convert.to_packing(fr, contact_forces=[1.0])
 
 
+def test_read_packing_reads_forces(tmp_path, monkeypatch):
+    import sim.io.convert as convert
+
+    seen = {}
+
+    def spy(pk, **kw):
+        seen.clear()
+        seen.update(kw)
+        return pk, None
+
+    monkeypatch.setattr(convert, "infer_supports", spy)
+    csv = tmp_path / "p.csv"
+    csv.write_text("id,x,y,z\n10,1,1,0.5\n20,2,1,0.5\n30,1.5,1.5,1.2\n")
+    c = tmp_path / "c.csv"
+    c.write_text("id1,id2,fn,w\n10,30,2.0,7\n20,30,3.0,8\n")
+    convert.read_packing(csv, contacts_path=c, box=[5, 5])  # fn detected
+    np.testing.assert_array_equal(seen["contact_forces"], [2.0, 3.0])
+    convert.read_packing(csv, contacts_path=c, box=[5, 5], force_column="w")
+    np.testing.assert_array_equal(seen["contact_forces"], [7.0, 8.0])
+    with pytest.raises(ValueError, match="force_column needs contacts_path"):
+        convert.read_packing(csv, force_column="fn")
+
+
 def test_former_module_path_still_works():
     import sim.io.formats as formats
 
