@@ -34,10 +34,9 @@ import numpy as np
 
 def seconds_per_cycle(n: int, amplitude: float, cycles: int, seed: int = 1) -> dict:
     import sim
-    from sim.chains.chain import default_cell
     from sim.chains.store import cycle_seed, deposit_seed
 
-    lx, ly = default_cell(n)
+    lx, ly = sim.default_cell(n)
     p0 = sim.deposit(n, lx=lx, ly=ly, seed=deposit_seed(seed))
     params = sim.RestructureParams(amplitude=amplitude)
     sim.restructure(p0, params, seed=0)  # compile / load the numba cache
@@ -52,16 +51,14 @@ def seconds_per_cycle(n: int, amplitude: float, cycles: int, seed: int = 1) -> d
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.h5"
         t0 = time.perf_counter()
-        sim.run_chain(
-            out,
+        spec = sim.ChainSpec(
             n=n,
-            configs=cycles,
             seed=seed,
-            amplitude=amplitude,
-            every=1,
-            warmup=0,
-            progress=False,
+            sampling=sim.SamplingPolicy(configs=cycles, every=1),
+            params=params,
+            steady=sim.SteadyStateRule(warmup=0),
         )
+        sim.run_chain(spec, out, progress=False)
         chained = (time.perf_counter() - t0 - t_dep) / cycles  # the deposit taken out
         run = sim.load_run(out)
         same = run[-1].equals(p)
@@ -136,20 +133,18 @@ def main(argv: list[str] | None = None) -> int:
         chains = from_runs(args.from_runs)
     elif args.tau_cycles:
         import sim
-        from sim.chains.chain import autocorrelation_time, detect_steady_state
+        from sim.chains.timeseries import autocorrelation_time, detect_steady_state
 
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "tau.h5"
-            sim.run_chain(
-                out,
+            spec = sim.ChainSpec(
                 n=args.n,
-                configs=1,
                 seed=2,
-                amplitude=args.amplitude,
-                every=args.tau_cycles,
-                warmup=0,
-                progress=True,
+                sampling=sim.SamplingPolicy(configs=1, every=args.tau_cycles),
+                params=sim.RestructureParams(amplitude=args.amplitude),
+                steady=sim.SteadyStateRule(warmup=0),
             )
+            sim.run_chain(spec, out, progress=True)
             ser = sim.load_run(out).series
         w = detect_steady_state({"phi": ser["phi"], "Z": ser["Z"]}, window=20)
         if w is None:

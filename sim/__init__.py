@@ -43,22 +43,25 @@ from .observables import volume_fraction as volume_fraction
 
 # isort: split
 # --- chains, store, ensembles, export ---
-from .chains.calibrate import CalibrationTable as CalibrationTable
-from .chains.calibrate import amplitude_for_phi as amplitude_for_phi
 from .chains.calibrate import calibrate as calibrate
+from .chains.calibration_table import CalibrationTable as CalibrationTable
+from .chains.calibration_table import amplitude_for_phi as amplitude_for_phi
 from .chains.chain import SteadyStateError as SteadyStateError
-from .chains.chain import autocorrelation_time as autocorrelation_time
-from .chains.chain import block_mean_error as block_mean_error
-from .chains.chain import default_cell as default_cell
-from .chains.chain import detect_steady_state as detect_steady_state
 from .chains.chain import run_chain as run_chain
 from .chains.chain import summarize_run as summarize_run
 from .chains.ensemble import expand_sweep as expand_sweep
 from .chains.ensemble import load_sweep as load_sweep
 from .chains.ensemble import run_ensemble as run_ensemble
+from .chains.spec import ChainSpec as ChainSpec
+from .chains.spec import SamplingPolicy as SamplingPolicy
+from .chains.spec import SteadyStateRule as SteadyStateRule
+from .chains.spec import default_cell as default_cell
 from .chains.store import Run as Run
 from .chains.store import RunFileError as RunFileError
 from .chains.store import load_run as load_run
+from .chains.timeseries import autocorrelation_time as autocorrelation_time
+from .chains.timeseries import block_mean_error as block_mean_error
+from .chains.timeseries import detect_steady_state as detect_steady_state
 
 # isort: split
 # --- bridges, geometry, readers for other codes ---

@@ -10,8 +10,8 @@ A = 0.1 with T = 0.005 and 2000 sweeps).
 `calibrate` runs one chain per amplitude, all from the same deposit and with the same
 per-cycle seeds (common random numbers, so differences between amplitudes are not
 blurred by independent noise), detects each chain's steady state
-(`sim.chains.chain.detect_steady_state`), and reports the mean of Phi over the steady cycles
-with a block-means standard error (`sim.chains.chain.block_mean_error`). `amplitude_for_phi`
+(`sim.chains.timeseries.detect_steady_state`), and reports the mean of Phi over the steady cycles
+with a block-means standard error (`sim.chains.timeseries.block_mean_error`). `amplitude_for_phi`
 inverts the measured curve by piecewise-linear interpolation; the interpolation error
 is second order in the amplitude spacing and is not included in the error bars.
 """
@@ -19,205 +19,32 @@ is second order in the amplitude spacing and is not included in the error bars.
 from __future__ import annotations
 
 import dataclasses
-import json
 import multiprocessing
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .chain import (
-    _check_int,
-    _check_n,
-    _cycle,
-    _deposit,
-    _params_object,
-    autocorrelation_time,
-    block_mean_error,
-    check_amplitude,
-    check_target_phi,
-    default_cell,
-    detect_steady_state,
-    observe,
-)
-
-CALIBRATION_FORMAT = "bridgestat.calibration"
+from ..engine.restructure import RestructureParams
+from .calibration_table import CalibrationTable as CalibrationTable
+from .calibration_table import amplitude_for_phi as amplitude_for_phi
+from .calibration_table import matching_calibration as matching_calibration
+from .chain import initial_deposit, observe, restructure_cycle
+from .checks import check_int, check_n, check_seed
+from .spec import ChainSpec, SamplingPolicy, SteadyStateRule, default_cell, params_object
+from .store import check_output_dir
+from .timeseries import autocorrelation_time, block_mean_error, detect_steady_state
 
 
-@dataclasses.dataclass(frozen=True)
-class CalibrationTable:
-    """Steady-state Phi(A) (and Z(A)) with block standard errors.
-
-    Per amplitude: ``phi``, ``phi_se``, ``Z``, ``Z_se``, ``tau_phi`` (integrated
-    autocorrelation time over the steady cycles), ``warmup`` (detected warm-up in
-    cycles, -1 if no steady state was detected: then the second half of the chain is
-    used and ``steady`` is False), ``unstable`` (mean unstable spheres per cycle).
-    ``params`` are the `RestructureParams` (as a dict) other than the amplitude."""
-
-    n: int
-    lx: float
-    ly: float
-    seed: int
-    cycles: int
-    params: dict[str, Any]
-    amplitude: tuple[float, ...]
-    phi: tuple[float, ...]
-    phi_se: tuple[float, ...]
-    Z: tuple[float, ...]
-    Z_se: tuple[float, ...]
-    tau_phi: tuple[float, ...]
-    warmup: tuple[int, ...]
-    steady: tuple[bool, ...]
-    unstable: tuple[float, ...]
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d = {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
-        d["format"] = CALIBRATION_FORMAT
-        return d
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> CalibrationTable:
-        if d.get("format") != CALIBRATION_FORMAT:
-            raise ValueError(f"not a bridgestat calibration table (format {d.get('format')!r})")
-        names = [f.name for f in dataclasses.fields(cls)]
-        missing = [k for k in names if k not in d]
-        if missing:
-            raise ValueError(f"calibration table lacks {', '.join(missing)}")
-        kw = {k: tuple(d[k]) if isinstance(d[k], list) else d[k] for k in names}
-        return cls(**kw)
-
-    def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the table as JSON; refuses to overwrite an existing file."""
-        path = Path(path)
-        with open(path, "x") as fh:
-            json.dump(self.to_dict(), fh, indent=1)
-
-    @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> CalibrationTable:
-        path = Path(path)
-        if not path.exists():
-            raise FileNotFoundError(f"calibration file {path}: no such file")
-        try:
-            with open(path) as fh:
-                d = json.load(fh)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"calibration file {path}: not JSON ({exc})") from None
-        try:
-            return cls.from_dict(d)
-        except (ValueError, TypeError) as exc:
-            raise ValueError(f"calibration file {path}: {exc}") from None
-
-    @classmethod
-    def coerce(cls, obj: Any) -> CalibrationTable:
-        """A table from a table, its dict, or the path of its JSON file."""
-        if isinstance(obj, cls):
-            return obj
-        if isinstance(obj, Mapping):
-            return cls.from_dict(obj)
-        if isinstance(obj, (str, os.PathLike)):
-            return cls.load(obj)
-        raise ValueError(f"calibration must be a CalibrationTable, dict or path, got {obj!r}")
-
-    def to_csv(self) -> str:
-        cols = ["amplitude", "phi", "phi_se", "Z", "Z_se", "tau_phi", "warmup", "steady"]
-        rows = [",".join(cols + ["unstable"])]
-        for i in range(len(self.amplitude)):
-            vals = [getattr(self, c)[i] for c in cols] + [self.unstable[i]]
-            rows.append(",".join(str(v) for v in vals))
-        return "\n".join(rows) + "\n"
-
-    def reachable(self) -> tuple[float, float]:
-        """The measured (steady) Phi range ``(min, max)``."""
-        ph = [p for p, s in zip(self.phi, self.steady, strict=True) if s]
-        if not ph:
-            raise ValueError("calibration table has no amplitude with a detected steady state")
-        return min(ph), max(ph)
-
-
-def _phi_knobs(params: Mapping[str, Any]) -> str:
-    mc = [k for k in params if "temperature" in k.lower() or "sweeps" in k.lower()]
-    return ", ".join(mc) if mc else "the Monte Carlo compression parameters"
-
-
-def amplitude_for_phi(target: float, table: CalibrationTable) -> float:
-    """Shaking amplitude A giving the steady-state bulk volume fraction `target`, by
-    piecewise-linear interpolation of the measured Phi(A) (steady amplitudes only).
-
-    Refuses (`ValueError`) a target outside the measured range, saying the reachable
-    range and which parameters move Phi, and a curve that is not monotone in A (noise
-    larger than the spacing of the amplitudes: measure longer)."""
-    target = check_target_phi(target)
-    table = CalibrationTable.coerce(table)
-    rows = sorted(
-        (a, p) for a, p, s in zip(table.amplitude, table.phi, table.steady, strict=True) if s
-    )
-    if len(rows) < 2:
-        raise ValueError(
-            "calibration table: need at least two amplitudes with a detected steady state"
-        )
-    a = np.array([r[0] for r in rows])
-    p = np.array([r[1] for r in rows])
-    lo, hi = float(p.min()), float(p.max())
-    if not lo <= target <= hi:
-        raise ValueError(
-            f"phi (target volume fraction) = {target} is outside the calibrated range "
-            f"[{lo:.4f}, {hi:.4f}] (amplitudes {a.min():g} to {a.max():g}, n = {table.n}). "
-            "Phi falls as the shaking amplitude A rises. Higher Phi: a smaller A than "
-            "calibrated, or deeper Monte Carlo compression ("
-            f"{_phi_knobs(table.params)}: lower temperature, more sweeps); lower Phi: a "
-            "larger A. Calibrate a wider amplitude range, or with other parameters (--param)"
-        )
-    dp = np.diff(p)
-    if not (np.all(dp < 0) or np.all(dp > 0)):
-        raise ValueError(
-            "calibration table: Phi(A) is not monotone in A "
-            f"(A = {a.tolist()}, Phi = {np.round(p, 4).tolist()}): the noise exceeds the "
-            "change between amplitudes; calibrate with more cycles or wider spacing"
-        )
-    order = np.argsort(p)
-    return float(np.interp(target, p[order], a[order]))
-
-
-def matching_calibration(
-    path: Any,
-    *,
-    n: int,
-    lx: float | None = None,
-    ly: float | None = None,
-    params: Any = None,
-) -> CalibrationTable:
-    """Load the calibration table `path` (a table, its dict or its JSON file) and check
-    that it was measured for the same ``n``, cell and restructuring parameters
-    (amplitude aside); `ValueError` naming the first mismatch otherwise."""
-    table = CalibrationTable.coerce(path)
-    if isinstance(path, (CalibrationTable, Mapping)):
-        path = "table"
-    if lx is None or ly is None:
-        lx, ly = default_cell(n)
-    want = json.loads(json.dumps(_params_object(params, table.amplitude[0]).to_dict()))
-    want.pop("amplitude", None)
-    checks = [("n", n, table.n), ("lx", float(lx), table.lx), ("ly", float(ly), table.ly)]
-    checks += [(f"params.{k}", v, table.params.get(k)) for k, v in want.items()]
-    for name, mine, theirs in checks:
-        if mine != theirs:
-            raise ValueError(
-                f"calibration {path} was measured with {name} = {theirs!r}, this run "
-                f"has {name} = {mine!r}; pass another calibration (--calibration FILE)"
-            )
-    return table
-
-
-def _one_amplitude(
-    initial: Any, settings: Mapping[str, Any], params: Any, cycles: int, progress: bool
-) -> dict[str, Any]:
+def _one_amplitude(initial: Any, spec: ChainSpec, cycles: int, progress: bool) -> dict[str, Any]:
     from tqdm import tqdm
 
+    params = spec.params
     series: dict[str, list[float]] = {"phi": [], "Z": [], "n_unstable": []}
     packing = initial
-    obs = observe(packing, settings)
+    obs = observe(packing, spec)
     for key in series:
         series[key].append(obs[key])
     for k in tqdm(
@@ -227,13 +54,13 @@ def _one_amplitude(
         disable=not progress,
         leave=False,
     ):
-        packing = _cycle(packing, params, settings["seed"], k)
-        obs = observe(packing, settings)
+        packing = restructure_cycle(packing, params, spec.seed, k)
+        obs = observe(packing, spec)
         for key in series:
             series[key].append(obs[key])
     arr = {k: np.asarray(v, dtype=np.float64) for k, v in series.items()}
     w = detect_steady_state(
-        {"phi": arr["phi"], "Z": arr["Z"]}, window=settings["window"], z=settings["z"]
+        {"phi": arr["phi"], "Z": arr["Z"]}, window=spec.steady.window, z=spec.steady.z
     )
     steady = w is not None
     start = w if steady else (cycles + 1) // 2
@@ -260,7 +87,7 @@ def calibrate(
     cycles: int,
     lx: float | None = None,
     ly: float | None = None,
-    params: Any = None,
+    params: RestructureParams | None = None,
     window: int = 10,
     z: float = 2.0,
     workers: int = 1,
@@ -271,25 +98,32 @@ def calibrate(
 
     **Arguments:**
 
-    - `n`, `lx`, `ly`, `seed`: the deposit (as `sim.chains.chain.run_chain`).
-    - `amplitudes`: shaking amplitudes A (each in (0, 10], distinct).
+    - `n`, `lx`, `ly`, `seed`: the deposit (as `sim.ChainSpec`).
+    - `amplitudes`: shaking amplitudes A (distinct; each one a valid
+      ``RestructureParams.amplitude``).
     - `cycles`: restructuring cycles per amplitude (the steady state must be detected
       within them, with at least 10 steady cycles left for the mean; otherwise the
       amplitude is flagged ``steady = False`` and left out of `amplitude_for_phi`).
     - `params`: the other `RestructureParams` (their amplitude is replaced).
-    - `window`, `z`: the steady-state test (`detect_steady_state`).
+    - `window`, `z`: the steady-state test (`SteadyStateRule`, `detect_steady_state`).
     - `workers`: amplitudes run in this many local processes.
     - `out_dir`: if given, writes ``calibration.json``, ``calibration.csv``,
-      ``calibration.png`` and ``calibration.pdf`` there (refusing to overwrite).
+      ``calibration.png`` and ``calibration.pdf`` there (refusing to overwrite; checked
+      before anything runs).
+
+    Each amplitude's chain is a `ChainSpec` (the same n, cell, seed and steady-state
+    rule; its sampling policy is unused: the calibration keeps every cycle).
     """
     from tqdm import tqdm
 
-    n = _check_n(n)
-    seed = _check_int("seed", seed, 0, 2**63 - 1)
-    cycles = _check_int("cycles (per amplitude)", cycles, 20, 10**7)
-    workers = _check_int("workers", workers, 1, 1024)
-    window = _check_int("window", window, 3, cycles // 2)
-    amps = [check_amplitude(a) for a in amplitudes]
+    n = check_n(n)
+    seed = check_seed(seed)
+    cycles = check_int("cycles (per amplitude)", cycles, 20, 10**7)
+    workers = check_int("workers", workers, 1, 1024)
+    window = check_int("window", window, 3, cycles // 2)
+    base = params_object(params)
+    plist = [dataclasses.replace(base, amplitude=a) for a in amplitudes]  # validates A
+    amps = [float(pp.amplitude) for pp in plist]
     if len(amps) < 1:
         raise ValueError("amplitudes: give at least one amplitude")
     if len(set(amps)) != len(amps):
@@ -298,37 +132,34 @@ def calibrate(
         raise ValueError("give both lx and ly, or neither (default_cell)")
     if lx is None:
         lx, ly = default_cell(n)
+    steady = SteadyStateRule(window=window, z=z, max_warmup=cycles)
+    specs = [
+        ChainSpec(
+            n=n,
+            seed=seed,
+            sampling=SamplingPolicy(configs=1),
+            lx=lx,
+            ly=ly,
+            params=pp,
+            steady=steady,
+        )
+        for pp in plist
+    ]
     out_paths: dict[str, Path] = {}
     if out_dir is not None:
-        od = Path(out_dir)
-        od.mkdir(parents=True, exist_ok=True)
+        od = check_output_dir(out_dir)
         for ext in ("json", "csv", "png", "pdf"):
             out_paths[ext] = od / f"calibration.{ext}"
             if out_paths[ext].exists():
                 raise FileExistsError(f"{out_paths[ext]} exists; nothing is overwritten")
 
-    base = _params_object(params, amps[0])
-    from ..observables import DEFAULT_MARGIN_BOTTOM, DEFAULT_MARGIN_TOP
-    from .chain import _default_contact_tol
-
-    settings = {
-        "n": n,
-        "lx": float(lx),
-        "ly": float(ly),
-        "seed": seed,
-        "window": window,
-        "z": float(z),
-        "margin_bottom": DEFAULT_MARGIN_BOTTOM,
-        "margin_top": DEFAULT_MARGIN_TOP,
-        "contact_tol": _default_contact_tol(base),
-    }
-    initial = _deposit(settings)
-    plist = [dataclasses.replace(base, amplitude=a) for a in amps]
+    base = dataclasses.replace(base, amplitude=amps[0])
+    initial = initial_deposit(specs[0])
     results: list[dict[str, Any]]
     if workers == 1:
         results = [
-            _one_amplitude(initial, settings, pp, cycles, progress)
-            for pp in tqdm(plist, desc="calibrate", unit="A", disable=not progress)
+            _one_amplitude(initial, sp, cycles, progress)
+            for sp in tqdm(specs, desc="calibrate", unit="A", disable=not progress)
         ]
     else:
         from concurrent.futures import ProcessPoolExecutor
@@ -337,7 +168,7 @@ def calibrate(
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload(["sim"])  # import once in the server, not per worker
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
-            futs = [ex.submit(_one_amplitude, initial, settings, pp, cycles, False) for pp in plist]
+            futs = [ex.submit(_one_amplitude, initial, sp, cycles, False) for sp in specs]
             results = [f.result() for f in tqdm(futs, desc="calibrate", disable=not progress)]
     pd = base.to_dict()
     pd.pop("amplitude", None)
@@ -359,11 +190,48 @@ def calibrate(
         unstable=tuple(r["unstable"] for r in results),
     )
     if out_paths:
+        out_paths["json"].parent.mkdir(exist_ok=True)
         table.save(out_paths["json"])
         with open(out_paths["csv"], "x") as fh:
             fh.write(table.to_csv())
         plot_calibration(table, out_paths["png"], series=[r["phi_series"] for r in results])
         plot_calibration(table, out_paths["pdf"], series=[r["phi_series"] for r in results])
+    return table
+
+
+def calibration_for(
+    path: str | os.PathLike[str],
+    *,
+    n: int,
+    lx: float | None = None,
+    ly: float | None = None,
+    params: RestructureParams | None = None,
+    amplitudes: Sequence[float],
+    cycles: int,
+    workers: int = 1,
+    progress: bool = True,
+) -> CalibrationTable:
+    """The calibration table at `path` when it exists (checked to match n, cell and
+    params: `matching_calibration`), else measured (`calibrate`, seed 0) for
+    `amplitudes` and saved there."""
+    path = Path(path)
+    params = params_object(params)
+    if lx is None and ly is None:
+        lx, ly = default_cell(n)
+    if path.exists():
+        return matching_calibration(path, n=check_n(n), lx=lx, ly=ly, params=params)
+    table = calibrate(
+        n,
+        amplitudes,
+        seed=0,
+        cycles=cycles,
+        lx=lx,
+        ly=ly,
+        params=params,
+        workers=workers,
+        progress=progress,
+    )
+    table.save(path)
     return table
 
 
@@ -431,6 +299,7 @@ __all__ = [
     "CalibrationTable",
     "amplitude_for_phi",
     "calibrate",
+    "calibration_for",
     "matching_calibration",
     "plot_calibration",
     "summary_line",

@@ -24,14 +24,15 @@ variance of a mean of M samples is ``sigma^2 tau / M``; an AR(1) series with
 coefficient a has tau = (1 + a)/(1 - a)), the default spacing of 2 tau leaves
 correlations ``rho <~ exp(-2 tau / tau_exp) ~ exp(-4)`` between stored configurations.
 
-Everything is stored in a crash-safe run file (`sim.chains.store`); a killed chain resumes
-exactly (`resume=True`).
+What a chain does is fixed by one `sim.chains.spec.ChainSpec` (system, restructuring
+parameters, steady-state rule, sampling policy), validated when it is built and stored
+whole in the run file. Everything is stored in a crash-safe run file
+(`sim.chains.store`); a killed chain resumes exactly (``run_chain(spec, out,
+resume=True)``).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import datetime
 import math
 import os
 import sys
@@ -42,295 +43,54 @@ from typing import Any
 
 import numpy as np
 
+from ..engine.deposit import deposit
+from ..engine.restructure import RestructureParams, restructure
+from ..observables import coordination, volume_fraction
 from ..packing import Packing
-from .store import RunWriter, cycle_seed, deposit_seed, load_run
-
-MAX_N = 1_000_000
-MAX_CONFIGS = 1_000_000
-MAX_AMPLITUDE = 10.0
-PHI_MAX_PHYSICAL = 0.7405  # close packing (pi / sqrt 18)
+from .spec import ChainSpec
+from .store import (
+    RunFileError,
+    RunWriter,
+    check_run_output,
+    cycle_seed,
+    deposit_seed,
+    load_run,
+    move_aside,
+    run_lock,
+)
+from .timeseries import autocorrelation_time, block_mean_error, detect_steady_state
 
 
 class SteadyStateError(RuntimeError):
     """The chain did not reach (or could not characterise) its steady state in budget."""
 
 
-# ---------------------------------------------------------------------------- statistics
-def _autocov_fft(x: np.ndarray) -> np.ndarray:
-    n = x.size
-    f = np.fft.rfft(x - x.mean(), n=2 * n)
-    acov = np.fft.irfft(f * np.conjugate(f))[:n] / n
-    return acov
-
-
-def autocorrelation_time(
-    x: Any, *, c: float = 5.0, return_window: bool = False
-) -> float | tuple[float, int]:
-    """Integrated autocorrelation time ``tau = 1 + 2 sum_{t=1}^{M} rho(t)`` of a series.
-
-    The window M is chosen by Sokal's automatic windowing: the smallest M with
-    ``M >= c * tau(M)`` (``c = 5`` by default). With this convention independent samples
-    have tau = 1 and the variance of the mean of N samples is ``sigma^2 tau / N``; an
-    AR(1) series ``x_t = a x_{t-1} + noise`` has tau = (1 + a) / (1 - a). The statistical
-    error is about ``tau * sqrt(2 (2M + 1) / N)`` (Madras & Sokal 1988); reliable estimates
-    need N >~ 50 tau. If no window satisfies the rule (series too short) the estimate at
-    the largest window is returned. A constant series returns 1.
-
-    **Arguments:**
-
-    - `x`: 1-D series (at least 4 finite values).
-    - `c`: Sokal's window constant.
-    - `return_window`: also return M.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    if x.ndim != 1 or x.size < 4:
-        raise ValueError(f"autocorrelation_time: need a 1-D series of >= 4 values, got {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise ValueError("autocorrelation_time: series contains NaN or inf")
-    if not (np.isfinite(c) and c > 0):
-        raise ValueError(f"autocorrelation_time: c must be positive, got {c}")
-    acov = _autocov_fft(x)
-    if acov[0] <= 0:
-        return (1.0, 0) if return_window else 1.0
-    rho = acov / acov[0]
-    taus = 2.0 * np.cumsum(rho) - 1.0  # taus[M] = 1 + 2 sum_{t=1}^{M} rho(t)
-    ok = np.arange(taus.size) >= c * taus
-    m = int(np.argmax(ok)) if np.any(ok) else taus.size - 1
-    tau = float(max(taus[m], 1e-12))
-    return (tau, m) if return_window else tau
-
-
-def block_mean_error(
-    x: Any, *, tau: float | None = None, min_blocks: int = 5
-) -> tuple[float, float, int]:
-    """Mean and standard error of a correlated series by block (batch) means.
-
-    Blocks are ``ceil(2 tau)`` long (tau from `autocorrelation_time` when not given), so
-    block means are nearly independent; if that leaves fewer than `min_blocks` blocks the
-    series is cut into `min_blocks` blocks instead. Returns ``(mean, standard error,
-    number of blocks)``; the error is the standard deviation of the block means over
-    ``sqrt(blocks)``. Values past the last full block are dropped from the error (not from
-    the mean)."""
-    x = np.asarray(x, dtype=np.float64)
-    if x.ndim != 1 or x.size < 2 * min_blocks:
-        raise ValueError(
-            f"block_mean_error: need a 1-D series of >= {2 * min_blocks} values, got {x.shape}"
-        )
-    if tau is None:
-        tau = float(autocorrelation_time(x))
-    b = max(1, math.ceil(2.0 * tau))
-    nb = x.size // b
-    if nb < min_blocks:
-        nb = min_blocks
-        b = x.size // nb
-    means = x[: nb * b].reshape(nb, b).mean(axis=1)
-    return float(x.mean()), float(means.std(ddof=1) / math.sqrt(nb)), int(nb)
-
-
-def _as_series_matrix(series: Any) -> tuple[list[str], np.ndarray]:
-    if isinstance(series, Mapping):
-        names = list(series.keys())
-        arr = np.array([np.asarray(series[k], dtype=np.float64) for k in names])
-    else:
-        arr = np.asarray(series, dtype=np.float64)
-        if arr.ndim == 1:
-            arr = arr[None, :]
-        names = [str(i) for i in range(arr.shape[0])]
-    if arr.ndim != 2:
-        raise ValueError("detect_steady_state: series must be 1-D, 2-D or a mapping of 1-D")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("detect_steady_state: series contains NaN or inf")
-    return names, arr
-
-
-def _windows_agree(x: np.ndarray, t: int, window: int, z: float) -> bool:
-    a = x[t - 2 * window : t - window]
-    b = x[t - window : t]
-    ma, mb = a.mean(), b.mean()
-    # fluctuations from the residuals about each window's least-squares line: neither a
-    # step between the windows nor a drift inside them may pass for noise or for slow
-    # correlation (which would widen the error bar and let a drift through)
-    u = np.arange(window) - 0.5 * (window - 1)
-    ra = a - ma - u * (u @ (a - ma)) / (u @ u)
-    rb = b - mb - u * (u @ (b - mb)) / (u @ u)
-    resid = np.concatenate([ra, rb])
-    if not np.any(np.abs(resid) > 1e-12 * max(1.0, abs(ma))):
-        return bool(abs(ma - mb) <= 1e-12 * max(1.0, abs(ma)))
-    tau = max(1.0, float(autocorrelation_time(resid)))
-    var = float(resid @ resid) / (2 * window - 4)
-    se = math.sqrt(2.0 * var * tau / window)
-    return bool(abs(ma - mb) <= z * se)
-
-
-def detect_steady_state(
-    series: Any,
-    *,
-    window: int = 20,
-    z: float = 2.0,
-    confirm: int | None = None,
-    start: int | None = None,
-) -> int | None:
-    """First time ``t`` (number of values consumed) at which the series looks stationary.
-
-    At each ``t >= 2 window`` the last two windows ``[t - 2W, t - W)`` and ``[t - W, t)``
-    are compared: their means must agree within ``z`` standard errors of the difference,
-    ``se^2 = 2 var tau / W``, with the variance and the integrated autocorrelation time
-    (`autocorrelation_time`) of the residuals about each window's least-squares line
-    (so that a drift inside the windows cannot inflate the error bar). Every
-    observable (rows of a 2-D array or values of a mapping, e.g. ``{"phi": ..., "Z":
-    ...}``) must pass at the same t. Returns that t (everything before it is warm-up),
-    or ``None`` if no t qualifies.
-
-    The test must hold at `confirm` consecutive times ``t - confirm + 1 .. t`` (default
-    ``window // 2``): a single two-window t-test at level ~5 % (z = 2) is passed by
-    chance now and then by a drift of a few standard errors when it is repeated after
-    every cycle; requiring a run of passes suppresses that. A stationary series is
-    detected after about ``2 window + confirm`` values. `start` skips earlier times.
-    """
-    window = int(window)
-    if window < 3:
-        raise ValueError(f"detect_steady_state: window must be >= 3, got {window}")
-    if not (np.isfinite(z) and z > 0):
-        raise ValueError(f"detect_steady_state: z must be positive, got {z}")
-    confirm = max(1, window // 2) if confirm is None else int(confirm)
-    if confirm < 1:
-        raise ValueError(f"detect_steady_state: confirm must be >= 1, got {confirm}")
-    _, arr = _as_series_matrix(series)
-    first = 2 * window + confirm - 1
-    t0 = first if start is None else max(first, int(start))
-    for t in range(t0, arr.shape[1] + 1):
-        if all(
-            _windows_agree(row, u, window, z) for u in range(t - confirm + 1, t + 1) for row in arr
-        ):
-            return t
-    return None
-
-
-# ---------------------------------------------------------------------------- cell, params
-def default_cell(n: int, *, aspect: float = 1.5, phi: float = 0.58) -> tuple[float, float]:
-    """A square cell for `n` mobile spheres: ``lx = ly = L`` with the deposit about
-    `aspect` times as high as wide at volume fraction `phi`, i.e.
-    ``L = (n pi / 6 / (phi aspect))^(1/3)`` rounded to 0.01. For n = 2200 this gives
-    L = 10.98 and a height of ~16 d (the bulk slab then excludes 3 d at the base and the
-    surface, `sim.volume_fraction`)."""
-    n = _check_n(n)
-    length = (n * math.pi / 6.0 / (phi * aspect)) ** (1.0 / 3.0)
-    length = round(length, 2)
-    return length, length
-
-
-def _check_int(name: str, value: Any, lo: int, hi: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ValueError(f"{name} must be an integer, got {value!r}")
-    value = int(value)
-    if not lo <= value <= hi:
-        raise ValueError(f"{name} = {value} is out of range: must be in [{lo}, {hi}]")
-    return value
-
-
-def _check_n(n: Any) -> int:
-    return _check_int("n (number of spheres)", n, 1, MAX_N)
-
-
-def _check_float(name: str, value: Any, lo: float, hi: float, *, open_lo: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v > hi or v < lo or (open_lo and v == lo):
-        lo_s = f"({lo}" if open_lo else f"[{lo}"
-        raise ValueError(f"{name} = {value!r} is out of range: must be in {lo_s}, {hi}]")
-    return v
-
-
-def check_amplitude(a: Any) -> float:
-    """Validate a shaking amplitude A (the dilation z -> z_base + (1 + A)(z - z_base))."""
-    return _check_float("amplitude (shaking amplitude A)", a, 0.0, MAX_AMPLITUDE, open_lo=True)
-
-
-def check_target_phi(phi: Any) -> float:
-    """Validate a target volume fraction (0 < phi < close packing 0.7405)."""
-    return _check_float("phi (target volume fraction)", phi, 0.0, PHI_MAX_PHYSICAL, open_lo=True)
-
-
-def _params_object(params: Any, amplitude: float | None) -> Any:
-    import sim
-
-    rp = sim.RestructureParams
-    if params is None:
-        obj = rp()
-    elif isinstance(params, rp):
-        obj = params
-    elif isinstance(params, Mapping):
-        obj = rp.from_dict(dict(params))
-    else:
-        raise ValueError(f"params must be a RestructureParams or a dict, got {type(params)}")
-    if amplitude is not None:
-        obj = dataclasses.replace(obj, amplitude=check_amplitude(amplitude))
-    else:
-        check_amplitude(obj.amplitude)
-    return obj
-
-
 # ---------------------------------------------------------------------------- cycles
-def observe(packing: Packing, settings: Mapping[str, Any]) -> dict[str, float]:
-    """Per-cycle observables: bulk Phi, bulk Z (contact tolerance `contact_tol`) and the
-    number of unstable spheres."""
-    from ..observables import coordination, volume_fraction
-
-    mb, mt = settings["margin_bottom"], settings["margin_top"]
+def observe(packing: Packing, spec: ChainSpec) -> dict[str, float]:
+    """Per-cycle observables: bulk Phi, bulk Z (contact tolerance ``spec.contact_tol``)
+    and the number of unstable spheres, in the bulk slab of ``spec``'s margins."""
+    mb, mt = spec.margin_bottom, spec.margin_top
     try:
         phi = volume_fraction(packing, margin_bottom=mb, margin_top=mt)
-        zc = coordination(packing, tol=settings["contact_tol"], margin_bottom=mb, margin_top=mt)
+        zc = coordination(packing, tol=spec.contact_tol, margin_bottom=mb, margin_top=mt)
     except ValueError as exc:
-        raise ValueError(
-            f"n = {settings['n']} spheres in a {settings['lx']} x {settings['ly']} cell: {exc}"
-        ) from None
+        raise ValueError(f"n = {spec.n} spheres in a {spec.lx} x {spec.ly} cell: {exc}") from None
     return {"phi": phi, "Z": zc, "n_unstable": packing.n_unstable}
 
 
-def _deposit(settings: Mapping[str, Any]) -> Packing:
-    import sim
-
-    return sim.deposit(
-        settings["n"], lx=settings["lx"], ly=settings["ly"], seed=deposit_seed(settings["seed"])
-    )
+def initial_deposit(spec: ChainSpec) -> Packing:
+    """Cycle 0 of the chain: the sequential drop-and-roll deposit of ``spec.n`` spheres
+    (seed `sim.chains.store.deposit_seed` (spec.seed))."""
+    return deposit(spec.n, lx=spec.lx, ly=spec.ly, seed=deposit_seed(spec.seed))
 
 
-def _cycle(packing: Packing, params: Any, seed: int, k: int) -> Packing:
-    import sim
-
-    return sim.restructure(packing, params, seed=cycle_seed(seed, k))
-
-
-def _default_contact_tol(params: Any) -> float:
-    from ..observables import DEFAULT_CONTACT_TOL
-
-    for name in ("contact_tol", "contact_tolerance"):
-        if hasattr(params, name):
-            return float(getattr(params, name))
-    return DEFAULT_CONTACT_TOL
+def restructure_cycle(packing: Packing, params: RestructureParams, seed: int, k: int) -> Packing:
+    """Cycle ``k >= 1`` of the chain with master seed `seed` (seed
+    `sim.chains.store.cycle_seed` (seed, k), so any cycle can be repeated alone)."""
+    return restructure(packing, params, seed=cycle_seed(seed, k))
 
 
 # ---------------------------------------------------------------------------- the chain
-def _or(value: Any, default: Any) -> Any:
-    return default if value is None else value
-
-
-def _move_aside(path: Path) -> Path:
-    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S")
-    for k in range(1000):
-        suffix = f".old-{stamp}" + (f"-{k}" if k else "")
-        new = path.with_name(path.stem + suffix + path.suffix)
-        if not new.exists():
-            os.rename(path, new)
-            return new
-    raise FileExistsError(f"cannot find a free name to move {path} aside")
-
-
 def _log(enabled: bool, msg: str) -> None:
     if enabled:
         from tqdm import tqdm
@@ -339,62 +99,63 @@ def _log(enabled: bool, msg: str) -> None:
 
 
 def _decide(
-    series: Mapping[str, np.ndarray], c: int, commit: dict[str, Any], s: Mapping[str, Any]
+    series: Mapping[str, np.ndarray], c: int, commit: dict[str, Any], spec: ChainSpec
 ) -> tuple[bool, dict[str, Any]]:
     """Advance the chain's phase after cycle `c` (series up to index c). Pure function
     of the series and the previous decisions, so a resumed chain decides identically.
     Returns (store this cycle?, new decisions)."""
+    st, sa = spec.steady, spec.sampling
     d = dict(commit)
     phase = d["phase"]
     if phase == "warmup":
         steady = False
-        if s["warmup"] is not None:
-            steady = c >= s["warmup"]
-        elif c + 1 >= 2 * s["window"] + max(1, s["window"] // 2) - 1:
+        if st.warmup is not None:
+            steady = c >= st.warmup
+        elif c + 1 >= 2 * st.window + max(1, st.window // 2) - 1:
             sub = {k: series[k][: c + 1] for k in ("phi", "Z")}
-            steady = detect_steady_state(sub, window=s["window"], z=s["z"], start=c + 1) == c + 1
+            steady = detect_steady_state(sub, window=st.window, z=st.z, start=c + 1) == c + 1
         if steady:
-            w = c if s["warmup"] is None else s["warmup"]  # a fixed warm-up may be 0
+            w = c if st.warmup is None else st.warmup  # a fixed warm-up may be 0
             d["warmup_cycles"] = w
-            if s["every"] is not None:
-                d.update(phase="sampling", spacing=s["every"], next_sample=w + s["every"])
+            if sa.every is not None:
+                d.update(phase="sampling", spacing=sa.every, next_sample=w + sa.every)
                 if c == d["next_sample"]:  # warmup = 0: the first cycle is sampled
                     d["next_sample"] = c + d["spacing"]
                     return True, d
             else:
                 d.update(phase="tau", tau_start=c)
-        elif c >= s["max_warmup"]:
+        elif c >= st.max_warmup:
             d["phase"], d["failed_phase"] = "failed", "warmup"
             d["failure"] = (
-                f"no steady state detected within max_warmup = {s['max_warmup']} cycles "
-                f"(window {s['window']}, z {s['z']})"
+                f"no steady state detected within max_warmup = {st.max_warmup} cycles "
+                f"(window {st.window}, z {st.z})"
             )
         return False, d
     if phase == "tau":
         x = series["phi"][d["tau_start"] + 1 : c + 1]
-        if x.size >= max(4, s["min_tau_cycles"]):
+        if x.size >= max(4, st.min_tau_cycles):
             tau = float(autocorrelation_time(x))
-            if x.size >= s["tau_factor"] * tau:
-                spacing = max(1, math.ceil(s["spacing_factor"] * tau))
+            if x.size >= st.tau_factor * tau:
+                spacing = max(1, math.ceil(sa.spacing_factor * tau))
                 d.update(phase="sampling", tau_phi=tau, spacing=spacing, next_sample=c + spacing)
-            elif x.size >= s["max_warmup"]:
+            elif x.size >= st.max_warmup:
                 d["phase"], d["failed_phase"] = "failed", "tau"
                 d["failure"] = (
                     f"autocorrelation time of Phi not resolved: tau = {tau:.1f} cycles from "
-                    f"{x.size} cycles (need {s['tau_factor']} x tau; max_warmup = "
-                    f"{s['max_warmup']})"
+                    f"{x.size} cycles (need {st.tau_factor} x tau; max_warmup = "
+                    f"{st.max_warmup})"
                 )
         return False, d
     if phase == "sampling":
         if c == d["next_sample"]:
-            if s.get("adaptive_spacing") and s["every"] is None:
+            if sa.adaptive_spacing and sa.every is None:
                 # tau from every steady cycle so far: the first estimate (from ~50 tau
                 # cycles) has a ~60 % error; the spacing follows a larger tau, never a
                 # smaller one
                 x = series["phi"][d["tau_start"] + 1 : c + 1]
                 tau = float(autocorrelation_time(x))
                 d["tau_phi_running"] = tau
-                d["spacing"] = max(d["spacing"], math.ceil(s["spacing_factor"] * tau))
+                d["spacing"] = max(d["spacing"], math.ceil(sa.spacing_factor * tau))
             d["next_sample"] = c + d["spacing"]
             return True, d
         return False, d
@@ -402,261 +163,170 @@ def _decide(
 
 
 def run_chain(
-    out: str | os.PathLike[str],
+    spec: ChainSpec | str | os.PathLike[str],
+    out: str | os.PathLike[str] | None = None,
     *,
-    n: int | None = None,
-    configs: int | None = None,
-    seed: int | None = None,
-    lx: float | None = None,
-    ly: float | None = None,
-    amplitude: float | None = None,
-    phi: float | None = None,
-    calibration: Any = None,
-    params: Any = None,
-    every: int | None = None,
-    warmup: int | None = None,
-    max_warmup: int | None = None,
-    window: int | None = None,
-    z: float | None = None,
-    spacing_factor: float | None = None,
-    min_tau_cycles: int | None = None,
-    tau_factor: float | None = None,
-    margin_bottom: float | None = None,
-    margin_top: float | None = None,
-    contact_tol: float | None = None,
-    adaptive_spacing: bool = True,
     resume: bool = False,
     force: bool = False,
     progress: bool = True,
+    **keywords: Any,
 ) -> Path:
-    """Run (or resume) a steady-state chain and store its configurations in `out`.
+    """Run (or resume) the steady-state chain `spec` and store its configurations in `out`.
 
     **Arguments:**
 
+    - `spec`: the `ChainSpec` (system, restructuring parameters, steady-state rule,
+      sampling policy). It is stored whole in the run file (``sim.load_run(out).spec``).
     - `out`: the run file (HDF5, `sim.chains.store`). An existing file is refused unless
       `resume` (continue it) or `force` (move it aside to ``<stem>.old-<UTC time>.h5``;
-      nothing stored is ever deleted or overwritten).
-    - `n`: mobile spheres (the rough base comes on top, `sim.deposit`).
-    - `configs`: configurations to store. On resume it may be raised to extend a run.
-    - `seed`: master seed (>= 0); cycle k uses `sim.chains.store.cycle_seed` (seed, k).
-    - `lx`, `ly`: cell (default `default_cell` (n)).
-    - `amplitude`: shaking amplitude A (overrides ``params.amplitude``); or `phi`: a
-      target bulk volume fraction, turned into A by `sim.chains.calibrate.amplitude_for_phi`
-      with the `calibration` table (a `CalibrationTable` or the path of its JSON).
-    - `params`: `sim.RestructureParams` (or its dict) for every other knob.
-    - `every`: store every `every` cycles instead of ``ceil(spacing_factor * tau)``.
-    - `warmup`: a fixed warm-up length in cycles instead of detecting the steady state
-      (for tests and for repeating a known protocol).
-    - `max_warmup` (default 2000): cycles allowed for the warm-up, and for the tau
-      measurement; past them the chain stops with `SteadyStateError` (its file keeps
-      everything, and ``resume`` with a larger `max_warmup` continues it).
-    - `window`, `z` (defaults 20, 2.0): steady-state test (`detect_steady_state`).
-    - `spacing_factor`, `min_tau_cycles`, `tau_factor` (defaults 2.0, 100, 50.0): tau is
-      measured on at least ``max(min_tau_cycles, tau_factor * tau)`` steady cycles;
-      spacing = ``ceil(spacing_factor * tau)``.
-
-    On resume, every setting left ``None`` is taken from the file; one given must equal
-    the stored value (`ValueError` naming it), except `configs` and `max_warmup`, which
-    may be raised.
-    - `adaptive_spacing`: at every stored configuration tau is re-estimated on all steady
-      cycles so far and the spacing raised to ``ceil(spacing_factor * tau)`` if that is
-      larger (never lowered): the first estimate, from ~`tau_factor` x tau cycles, has a
-      relative error of ~sqrt(20 / tau_factor) (Madras-Sokal with M = 5 tau).
-    - `margin_bottom`, `margin_top`, `contact_tol`: bulk slab and contact tolerance of
-      the per-cycle Phi and Z (defaults of `sim.observables`; contact tolerance of the
-      params when they have one).
+      nothing stored is ever deleted or overwritten). The output is checked (name,
+      folder, writable) before anything runs, and the run file's lock
+      (`sim.chains.store.run_lock`) is held while it is written or moved aside: a file
+      that another process is writing is refused (`RunFileError`).
+    - `resume`: continue `out` when it exists (and start it when it does not). The
+      stored spec must equal `spec` except ``sampling.configs`` (any value: raise it to
+      extend a run) and ``steady.max_warmup`` (may only be raised: a chain that failed
+      to reach its steady state then continues).
     - `progress`: tqdm bar over cycles and one line per stored configuration (stderr).
+
+    The older keyword form ``run_chain(out, n=..., configs=..., seed=..., amplitude=...
+    or phi=... with calibration=..., params=..., every=..., warmup=..., ...)`` still
+    works: the keywords (those of `ChainSpec.from_keywords`) build the spec. With
+    ``resume=True`` the keywords may be left out: every keyword not given is taken from
+    the stored spec, one given must equal the stored value (`ValueError` naming it),
+    except `configs` and `max_warmup`.
 
     Returns the path of the run file. Read it with `sim.load_run`.
     """
-    from tqdm import tqdm
-
+    if isinstance(spec, ChainSpec):
+        if out is None:
+            raise ValueError("run_chain(spec, out): out (the run file) is missing")
+        if keywords:
+            raise ValueError(
+                f"run_chain(spec, out): the spec holds every setting; unexpected keyword(s) "
+                f"{', '.join(sorted(keywords))}"
+            )
+        given: ChainSpec | dict[str, Any] = spec
+    else:
+        if out is not None:
+            raise ValueError("run_chain: give a ChainSpec and out, or out and keywords")
+        out, given = spec, {k: v for k, v in keywords.items() if v is not None}
     out = Path(out)
-    if out.suffix.lower() not in (".h5", ".hdf5"):
-        raise ValueError(f"out = {str(out)!r}: a run file must end in .h5 or .hdf5")
-    if not out.parent.exists():
-        raise FileNotFoundError(f"out = {str(out)!r}: directory {out.parent} does not exist")
     if resume and force:
         raise ValueError("resume and force exclude each other (continue the file, or move it)")
+    check_run_output(out)
+    continuing = resume and out.exists()
+    if not continuing and isinstance(given, dict):
+        given = ChainSpec.from_keywords(**given)  # a new run: validate everything first
+    with run_lock(out):
+        if continuing:
+            writer = RunWriter.open(out)
+            try:
+                new = _resumed_spec(writer, given)
+                return _drive(writer, new, progress=progress)
+            finally:
+                writer.close()
+        assert isinstance(given, ChainSpec)
+        if out.exists():
+            if not force:
+                raise FileExistsError(
+                    f"{out} exists; pass resume (--resume) to continue it or force (--force) "
+                    "to move it aside (nothing is ever overwritten)"
+                )
+            moved = move_aside(out)
+            _log(progress, f"{out}: existing file moved aside to {moved}")
+        return _start(given, out, progress=progress)
 
-    # cheap checks first, so a bad value is named before anything runs
-    if n is not None:
-        n = _check_n(n)
-    if amplitude is not None:
-        amplitude = check_amplitude(amplitude)
-    if phi is not None:
-        phi = check_target_phi(phi)
-    if configs is not None:
-        configs = _check_int("configs", configs, 1, MAX_CONFIGS)
-    if seed is not None:
-        seed = _check_int("seed", seed, 0, 2**63 - 1)
-    if every is not None:
-        every = _check_int("every (spacing in cycles)", every, 1, 10**7)
-    if warmup is not None:
-        warmup = _check_int("warmup (cycles)", warmup, 0, 10**7)
 
-    given: dict[str, Any] = {
-        "n": n,
-        "lx": lx,
-        "ly": ly,
-        "seed": seed,
-        "every": every,
-        "warmup": warmup,
-        "target_phi": phi,
-        "window": window,
-        "z": z,
-        "spacing_factor": spacing_factor,
-        "min_tau_cycles": min_tau_cycles,
-        "tau_factor": tau_factor,
-        "margin_bottom": margin_bottom,
-        "margin_top": margin_top,
-        "contact_tol": contact_tol,
-    }
-    if out.exists() and resume:
-        writer = RunWriter.open(out)
-        try:
-            _check_resume(writer, given, params, amplitude, configs)
-            if configs is not None and configs != writer.settings["configs"]:
-                writer.update_settings(configs=configs)
-            if max_warmup is not None and max_warmup != writer.settings["max_warmup"]:
-                mw = _check_int("max_warmup (cycles)", max_warmup, 1, 10**8)
-                if mw < writer.settings["max_warmup"]:
-                    raise ValueError(
-                        f"{out}: max_warmup may only be raised on resume (stored "
-                        f"{writer.settings['max_warmup']}, given {mw})"
-                    )
-                writer.update_settings(max_warmup=mw)
-                if writer.commit.get("phase") == "failed":
-                    c = dict(writer.commit)
-                    c["phase"] = c.pop("failed_phase")
-                    c.pop("failure", None)
-                    writer.set_commit(c)
-            return _drive(writer, progress=progress, tqdm=tqdm)
-        finally:
-            writer.close()
-
-    if out.exists():
-        if not force:
-            raise FileExistsError(
-                f"{out} exists; pass resume (--resume) to continue it or force (--force) to "
-                "move it aside (nothing is ever overwritten)"
-            )
-        moved = _move_aside(out)
-        _log(progress, f"{out}: existing file moved aside to {moved}")
-
-    # ---- a new run: validate everything
-    if n is None or configs is None or seed is None:
-        missing = [k for k, v in (("n", n), ("configs", configs), ("seed", seed)) if v is None]
-        raise ValueError(f"a new run needs {', '.join(missing)}")
-    if (lx is None) != (ly is None):
-        raise ValueError("give both lx and ly, or neither (default_cell)")
-    if lx is None:
-        lx, ly = default_cell(n)
-    lx = _check_float("lx (cell width)", lx, 2.0, 1e4)
-    ly = _check_float("ly (cell depth)", ly, 2.0, 1e4)
-    window = _check_int("window (steady-state window, cycles)", _or(window, 20), 3, 10**6)
-    max_warmup = _check_int("max_warmup (cycles)", _or(max_warmup, 2000), 2 * window, 10**8)
-    z = _check_float("z (steady-state test)", _or(z, 2.0), 0.0, 100.0, open_lo=True)
-    spacing_factor = _check_float(
-        "spacing_factor", _or(spacing_factor, 2.0), 0.0, 1e3, open_lo=True
+def _start(spec: ChainSpec, out: Path, *, progress: bool) -> Path:
+    _log(
+        progress,
+        f"{out}: depositing n = {spec.n} spheres in a {spec.lx} x {spec.ly} cell "
+        f"(seed {spec.seed})",
     )
-    min_tau_cycles = _check_int("min_tau_cycles", _or(min_tau_cycles, 100), 4, 10**8)
-    tau_factor = _check_float("tau_factor", _or(tau_factor, 50.0), 0.0, 1e4)
-
-    calib_dict = None
-    if phi is not None:
-        if amplitude is not None:
-            raise ValueError("give either amplitude or phi (a target volume fraction), not both")
-        if calibration is None:
-            raise ValueError(
-                "phi (target volume fraction) needs a calibration table: run "
-                "`bridgestat calibrate` (sim.chains.calibrate) and pass it as calibration"
-            )
-        from .calibrate import amplitude_for_phi, matching_calibration
-
-        table = matching_calibration(calibration, n=n, lx=lx, ly=ly, params=params)
-        amplitude = amplitude_for_phi(phi, table)
-        calib_dict = table.to_dict()
-    p = _params_object(params, amplitude)
-
-    from ..observables import DEFAULT_MARGIN_BOTTOM, DEFAULT_MARGIN_TOP
-
-    settings: dict[str, Any] = {
-        "n": n,
-        "lx": lx,
-        "ly": ly,
-        "seed": seed,
-        "configs": configs,
-        "every": every,
-        "warmup": warmup,
-        "max_warmup": max_warmup,
-        "window": window,
-        "z": z,
-        "spacing_factor": spacing_factor,
-        "min_tau_cycles": min_tau_cycles,
-        "tau_factor": tau_factor,
-        "margin_bottom": float(DEFAULT_MARGIN_BOTTOM if margin_bottom is None else margin_bottom),
-        "margin_top": float(DEFAULT_MARGIN_TOP if margin_top is None else margin_top),
-        "contact_tol": float(_default_contact_tol(p) if contact_tol is None else contact_tol),
-        "target_phi": phi,
-        "calibration": calib_dict,
-        "adaptive_spacing": bool(adaptive_spacing),
-    }
-    _log(progress, f"{out}: depositing n = {n} spheres in a {lx} x {ly} cell (seed {seed})")
     t0 = time.perf_counter()
-    initial = _deposit(settings)
-    obs = observe(initial, settings)
+    initial = initial_deposit(spec)
+    obs = observe(initial, spec)
     obs["wall_s"] = time.perf_counter() - t0
     writer = RunWriter.create(
         out,
-        settings=settings,
-        params=p.to_dict(),
+        settings=spec.to_settings(),
+        params=spec.params.to_dict(),
+        spec=spec.to_dict(),
         initial=initial,
         observables=obs,
         commit={"phase": "warmup"},
     )
     try:
-        return _drive(writer, progress=progress, tqdm=tqdm)
+        return _drive(writer, spec, progress=progress)
     finally:
         writer.close()
 
 
-def _check_resume(
-    writer: RunWriter, given: Mapping[str, Any], params: Any, amplitude: Any, configs: Any
-) -> None:
-    s = writer.settings
-    for key, val in given.items():
-        if val is None:
-            continue
-        stored = s.get(key)
-        same = (
-            float(val) == float(stored)
-            if isinstance(stored, (int, float)) and not isinstance(stored, bool)
-            else val == stored
+_EXTENSIBLE = ("configs", "max_warmup")
+
+
+def _resumed_spec(writer: RunWriter, given: ChainSpec | Mapping[str, Any]) -> ChainSpec:
+    """The spec a resumed chain continues with: the stored one, with `configs` and a
+    raised `max_warmup` taken from `given` (a spec, or the keywords given); anything
+    else that differs is refused, naming it."""
+    path = writer.path
+    stored = writer.spec
+    if stored is None:
+        raise RunFileError(
+            f"{path}: the run's settings do not describe a chain (not written by "
+            "run_chain); it cannot be continued"
         )
-        if not same:
+    if isinstance(given, ChainSpec):
+        new = given
+    else:
+        kw = dict(given)
+        amplitude = kw.pop("amplitude", None)
+        if amplitude is not None:
+            want = RestructureParams.from_dict({**stored.params.to_dict(), "amplitude": amplitude})
+            if want.amplitude != stored.params.amplitude:
+                raise ValueError(
+                    f"{path}: cannot resume with different restructuring parameters (amplitude)"
+                )
+        mw = kw.get("max_warmup")
+        if mw is not None and mw < stored.steady.max_warmup:
             raise ValueError(
-                f"{writer.path}: cannot resume with {key} = {val!r}: the run was started "
-                f"with {key} = {stored!r}"
+                f"{path}: max_warmup may only be raised on resume (stored "
+                f"{stored.steady.max_warmup}, given {mw})"
             )
-    if params is not None or amplitude is not None:
-        import sim
-
-        stored_p = sim.RestructureParams.from_dict(writer.params)
-        want = _params_object(params if params is not None else stored_p, amplitude)
-        if want.to_dict() != stored_p.to_dict():
-            diff = [k for k in stored_p.to_dict() if want.to_dict().get(k) != stored_p.to_dict()[k]]
+        new = stored.replace(**kw)
+    a, b = new.to_settings(), stored.to_settings()
+    for key, val in a.items():
+        if key not in _EXTENSIBLE and val != b.get(key):
             raise ValueError(
-                f"{writer.path}: cannot resume with different restructuring parameters "
-                f"({', '.join(diff)})"
+                f"{path}: cannot resume with {key} = {val!r}: the run was started with "
+                f"{key} = {b.get(key)!r}"
             )
+    pa, pb = new.params.to_dict(), stored.params.to_dict()
+    diff = [k for k in pb if pa.get(k) != pb[k]]
+    if diff:
+        raise ValueError(
+            f"{path}: cannot resume with different restructuring parameters ({', '.join(diff)})"
+        )
+    if new.steady.max_warmup < stored.steady.max_warmup:
+        raise ValueError(
+            f"{path}: max_warmup may only be raised on resume (stored "
+            f"{stored.steady.max_warmup}, given {new.steady.max_warmup})"
+        )
+    if new != stored or not writer.has_spec_record:
+        writer.update_spec(new)
+    if new.steady.max_warmup > stored.steady.max_warmup and writer.commit.get("phase") == "failed":
+        c = dict(writer.commit)
+        c["phase"] = c.pop("failed_phase")
+        c.pop("failure", None)
+        writer.set_commit(c)
+    return new
 
 
-def _drive(writer: RunWriter, *, progress: bool, tqdm: Any) -> Path:
-    import sim
+def _drive(writer: RunWriter, spec: ChainSpec, *, progress: bool) -> Path:
+    from tqdm import tqdm
 
-    s = writer.settings
-    p = sim.RestructureParams.from_dict(writer.params)
+    configs = spec.sampling.configs
     packing, c = writer.state()
     series_lists = {k: list(v) for k, v in writer.series().items()}
     commit = {
@@ -667,10 +337,10 @@ def _drive(writer: RunWriter, *, progress: bool, tqdm: Any) -> Path:
     n_cfg = int(writer.commit["n_configs"])
     if commit["phase"] == "failed":
         raise SteadyStateError(f"{writer.path}: {commit.get('failure')}")
-    if commit["phase"] == "done" and n_cfg < s["configs"]:
+    if commit["phase"] == "done" and n_cfg < configs:
         commit["phase"] = "sampling"  # extended run
         writer.update_commit(phase="sampling")
-    if n_cfg >= s["configs"]:
+    if n_cfg >= configs:
         _log(progress, f"{writer.path}: complete ({n_cfg} configurations)")
         return writer.path
     if c > 0:
@@ -679,7 +349,7 @@ def _drive(writer: RunWriter, *, progress: bool, tqdm: Any) -> Path:
     def _total() -> int | None:
         if commit["phase"] != "sampling":
             return None
-        left = s["configs"] - n_cfg
+        left = configs - n_cfg
         return commit["next_sample"] + (left - 1) * commit["spacing"]
 
     bar = tqdm(
@@ -691,19 +361,19 @@ def _drive(writer: RunWriter, *, progress: bool, tqdm: Any) -> Path:
         file=sys.stderr,
     )
     try:
-        while n_cfg < s["configs"]:
+        while n_cfg < configs:
             k = c + 1
             t0 = time.perf_counter()
-            packing = _cycle(packing, p, s["seed"], k)
-            obs = observe(packing, s)
+            packing = restructure_cycle(packing, spec.params, spec.seed, k)
+            obs = observe(packing, spec)
             obs["wall_s"] = time.perf_counter() - t0
             for key in series_lists:
                 series_lists[key].append(obs[key])
             arrays = {key: np.asarray(v) for key, v in series_lists.items()}
-            store, commit = _decide(arrays, k, commit, s)
+            store, commit = _decide(arrays, k, commit, spec)
             if store:
                 n_cfg += 1
-                if n_cfg >= s["configs"]:
+                if n_cfg >= configs:
                     commit["phase"] = "done"
                     sampled = arrays["phi"][commit["warmup_cycles"] + 1 :]
                     if sampled.size >= 4:

@@ -2,8 +2,9 @@
 
 A sweep is a small mapping (a JSON or TOML file, or a dict) whose list-valued keys
 ``n``, ``seed`` (or ``seeds``), ``phi`` or ``amplitude`` are expanded as a Cartesian
-product; every other key is passed to `sim.chains.chain.run_chain` for every chain. Example
-(TOML)::
+product; every other key is one of the keywords of `sim.ChainSpec.from_keywords`, the
+same for every chain. `expand_sweep` turns it into one validated `ChainSpec` per chain
+(so a bad value is named before any chain runs). Example (TOML)::
 
     n = [2200]
     phi = [0.56, 0.58]
@@ -25,6 +26,7 @@ go on. Because every chain is resumable, re-running the same sweep with
 from __future__ import annotations
 
 import datetime
+import inspect
 import itertools
 import json
 import multiprocessing
@@ -35,27 +37,17 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .chain import _check_int, _move_aside, run_chain, summarize_run
+from .calibration_table import CalibrationTable
+from .chain import run_chain, summarize_run
+from .checks import check_int
+from .spec import ChainSpec
+from .store import check_output_dir, move_aside
 
 _LIST_KEYS = ("n", "seed", "phi", "amplitude")
-_CHAIN_KEYS = {
-    "configs",
-    "lx",
-    "ly",
-    "params",
-    "every",
-    "warmup",
-    "max_warmup",
-    "window",
-    "z",
-    "spacing_factor",
-    "min_tau_cycles",
-    "tau_factor",
-    "margin_bottom",
-    "margin_top",
-    "contact_tol",
-    "calibration",
-}
+#: every other key of a sweep: a keyword of `ChainSpec.from_keywords`
+_SPEC_KEYWORDS = tuple(
+    k for k in inspect.signature(ChainSpec.from_keywords).parameters if k not in _LIST_KEYS
+)
 
 
 def load_sweep(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -88,19 +80,20 @@ def _as_list(key: str, value: Any) -> list[Any]:
     return [value]
 
 
-def expand_sweep(sweep: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """Expand a sweep mapping into one `run_chain` keyword set per chain (without
-    ``out``). Unknown keys are refused, naming them."""
+def expand_sweep(sweep: Mapping[str, Any]) -> list[ChainSpec]:
+    """Expand a sweep mapping into one validated `ChainSpec` per chain. Unknown keys
+    are refused, naming them; so is a bad value (naming the chain)."""
     sweep = dict(sweep)
     if "seeds" in sweep:
         if "seed" in sweep:
             raise ValueError("sweep: give seed or seeds, not both")
         sweep["seed"] = sweep.pop("seeds")
-    unknown = sorted(set(sweep) - set(_LIST_KEYS) - _CHAIN_KEYS)
+    known = set(_LIST_KEYS) | set(_SPEC_KEYWORDS)
+    unknown = sorted(set(sweep) - known)
     if unknown:
         raise ValueError(
             f"sweep: unknown key(s) {', '.join(unknown)} (known: "
-            f"{', '.join(sorted(set(_LIST_KEYS) | _CHAIN_KEYS | {'seeds'}))})"
+            f"{', '.join(sorted(known | {'seeds'}))})"
         )
     for key in ("n", "seed", "configs"):
         if key not in sweep:
@@ -111,54 +104,65 @@ def expand_sweep(sweep: Mapping[str, Any]) -> list[dict[str, Any]]:
     ns = _as_list("n", sweep["n"])
     seeds = _as_list("seed", sweep["seed"])
     ctrls = _as_list(ctrl, sweep[ctrl])
-    common = {k: v for k, v in sweep.items() if k in _CHAIN_KEYS}
+    common = {k: v for k, v in sweep.items() if k in _SPEC_KEYWORDS}
     calib = common.pop("calibration", None)
+    tables: dict[Any, CalibrationTable] = {}
     specs = []
     for n, c, s in itertools.product(ns, ctrls, seeds):
-        spec = dict(common)
-        spec.update(n=n, seed=s)
-        spec[ctrl] = c
+        kw = dict(common)
+        kw.update(n=n, seed=s)
+        kw[ctrl] = c
         if ctrl == "phi":
-            if isinstance(calib, Mapping):
+            ref = calib
+            if isinstance(calib, Mapping) and calib.get("format") is None:
                 if str(n) not in calib:
                     raise ValueError(f"sweep: calibration has no entry for n = {n}")
-                spec["calibration"] = calib[str(n)]
-            else:
-                spec["calibration"] = calib
-        specs.append(spec)
+                ref = calib[str(n)]
+            if ref is not None and not isinstance(ref, Mapping):
+                key = os.fspath(ref) if isinstance(ref, (str, os.PathLike)) else id(ref)
+                if key not in tables:  # each table file is read once
+                    tables[key] = CalibrationTable.coerce(ref)
+                ref = tables[key]
+            kw["calibration"] = ref
+        try:
+            specs.append(ChainSpec.from_keywords(**kw))
+        except ValueError as exc:
+            raise ValueError(f"sweep: chain n = {n}, {ctrl} = {c}, seed = {s}: {exc}") from None
     if len({chain_filename(s) for s in specs}) != len(specs):
         raise ValueError("sweep: two chains would share a file name (duplicate values?)")
     return specs
 
 
-def chain_filename(spec: Mapping[str, Any]) -> str:
+def chain_filename(spec: ChainSpec) -> str:
     """File name of a chain: ``n{n}_phi{phi}_seed{seed}.h5`` or ``n{n}_A{A}_seed{seed}.h5``."""
-    if spec.get("phi") is not None:
-        ctrl = f"phi{float(spec['phi']):g}"
+    if spec.target_phi is not None:
+        ctrl = f"phi{float(spec.target_phi):g}"
     else:
-        ctrl = f"A{float(spec['amplitude']):g}"
-    return f"n{spec['n']}_{ctrl}_seed{spec['seed']}.h5"
+        ctrl = f"A{float(spec.params.amplitude):g}"
+    return f"n{spec.n}_{ctrl}_seed{spec.seed}.h5"
 
 
-def _run_one(spec: Mapping[str, Any], progress: bool = False) -> dict[str, Any]:
+def _run_one(job: Mapping[str, Any], progress: bool = False) -> dict[str, Any]:
     """Run one chain; never raises (the error goes into the summary)."""
-    spec = dict(spec)
+    spec: ChainSpec = job["spec"]
+    out = job["out"]
     t0 = time.perf_counter()
-    out = spec["out"]
     try:
-        path = run_chain(progress=progress, **spec)
+        path = run_chain(spec, out, resume=job["resume"], force=job["force"], progress=progress)
         res = summarize_run(path)
         res["ok"] = True
         res["error"] = None
     except Exception as exc:  # reported, never hidden
         res = {"file": str(out), "ok": False, "error": f"{type(exc).__name__}: {exc}"}
     res["wall_s"] = time.perf_counter() - t0
-    res["spec"] = {k: v for k, v in spec.items() if k not in ("out", "calibration")}
+    d = spec.to_dict()
+    d.pop("calibration", None)
+    res["spec"] = d
     return res
 
 
 def run_ensemble(
-    specs: Sequence[Mapping[str, Any]] | Mapping[str, Any],
+    specs: Sequence[ChainSpec] | Mapping[str, Any],
     *,
     out_dir: str | os.PathLike[str],
     workers: int | None = None,
@@ -171,12 +175,12 @@ def run_ensemble(
 
     **Arguments:**
 
-    - `specs`: a sweep mapping (`expand_sweep`) or a list of `run_chain` keyword sets
-      (without ``out``).
+    - `specs`: a sweep mapping (`expand_sweep`) or a list of `ChainSpec`.
     - `workers`: local processes (default: CPU count, at most the number of chains).
     - `scheduler`: a Dask scheduler address; if given, chains run on that cluster
       (``dask.distributed.Client(scheduler)``) instead of local processes.
-    - `resume`, `force`: as for `run_chain`, applied to every chain.
+    - `resume`, `force`: as for `run_chain`, applied to every chain (with `resume`, a
+      chain whose file does not exist yet is started).
 
     Progress: with one local worker each chain shows its bar over cycles; in parallel
     (processes or Dask) a bar over finished chains.
@@ -189,26 +193,23 @@ def run_ensemble(
 
     if isinstance(specs, Mapping):
         specs = expand_sweep(specs)
-    specs = [dict(s) for s in specs]
+    specs = list(specs)
     if not specs:
         raise ValueError("run_ensemble: no chains to run")
-    od = Path(out_dir)
-    od.mkdir(parents=True, exist_ok=True)
+    bad = [s for s in specs if not isinstance(s, ChainSpec)]
+    if bad:
+        raise ValueError(f"run_ensemble: chains must be ChainSpec objects, got {bad[0]!r}")
+    od = check_output_dir(out_dir)
     jobs = []
     for s in specs:
-        if "out" in s:
-            raise ValueError("run_ensemble: chain specs must not set out (files are named)")
-        if s.get("calibration") is not None and not isinstance(s["calibration"], Mapping):
-            from .calibrate import CalibrationTable
-
-            s["calibration"] = CalibrationTable.coerce(s["calibration"]).to_dict()
         out = od / chain_filename(s)
         if out.exists() and not (resume or force):
             raise FileExistsError(
                 f"{out} exists; pass resume (--resume) to continue or force (--force) to move "
                 "it aside"
             )
-        jobs.append({**s, "out": str(out), "resume": resume, "force": force})
+        jobs.append({"spec": s, "out": str(out), "resume": resume, "force": force})
+    od.mkdir(exist_ok=True)
 
     results: list[dict[str, Any]] = []
     if scheduler is not None:
@@ -228,7 +229,7 @@ def run_ensemble(
     else:
         if workers is None:
             workers = min(len(jobs), os.cpu_count() or 1)
-        workers = _check_int("workers", workers, 1, 4096)
+        workers = check_int("workers", workers, 1, 4096)
         if workers == 1:
             for job in jobs:  # one chain at a time: its own progress bar over cycles
                 results.append(_run_one(job, progress))
@@ -248,7 +249,7 @@ def run_ensemble(
     results.sort(key=lambda r: order.get(r["file"], len(order)))
     summary = od / "ensemble_summary.json"
     if summary.exists():
-        _move_aside(summary)
+        move_aside(summary)
     with open(summary, "x") as fh:
         json.dump(
             {

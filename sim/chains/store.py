@@ -3,7 +3,9 @@ configuration, resumable after a kill with nothing lost or duplicated.
 
 Layout of a run file (format ``bridgestat.run``, version 1)::
 
-    /                      attrs: format, format_version, created, settings (JSON),
+    /                      attrs: format, format_version, created,
+                                  spec (JSON of the chain's ChainSpec.to_dict()),
+                                  settings (JSON: the spec's flat ChainSpec.to_settings()),
                                   n, lx, ly, seed (plain copies of settings entries),
                                   params (JSON of RestructureParams.to_dict()),
                                   rng (JSON: the seeding scheme), commit (JSON)
@@ -37,9 +39,12 @@ flag, so a killed writer does not lock the file for readers.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
+import fcntl
 import json
 import os
+import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, overload
@@ -47,6 +52,7 @@ from typing import Any, overload
 import numpy as np
 
 from ..packing import Packing
+from .spec import ChainSpec
 
 FORMAT_NAME = "bridgestat.run"
 FORMAT_VERSION = 1
@@ -64,6 +70,107 @@ _SERIES_CHUNK = 1024
 
 class RunFileError(ValueError):
     """A file that is not a bridgestat run, or a truncated / damaged one."""
+
+
+class RunLockedError(RunFileError):
+    """The run file is being written (or moved) by another process."""
+
+
+def check_run_output(out: str | os.PathLike[str]) -> Path:
+    """Check, before any work, that a run file can be written at `out`: the name ends
+    in ``.h5`` / ``.hdf5``, the folder exists, is a folder and can be written in, and
+    `out` is not a folder. Creates nothing (the probe is an anonymous temporary file)."""
+    out = Path(out)
+    if out.suffix.lower() not in (".h5", ".hdf5"):
+        raise ValueError(f"out = {str(out)!r}: a run file must end in .h5 or .hdf5")
+    parent = out.parent
+    if not parent.exists():
+        raise FileNotFoundError(f"out = {str(out)!r}: directory {parent} does not exist")
+    if not parent.is_dir():
+        raise ValueError(f"out = {str(out)!r}: {parent} is not a directory")
+    if out.is_dir():
+        raise ValueError(f"out = {str(out)!r} is a directory, not a run file")
+    try:
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as exc:
+        raise ValueError(
+            f"out = {str(out)!r}: cannot write in directory {parent} ({exc.strerror or exc})"
+        ) from None
+    return out
+
+
+def check_output_dir(path: str | os.PathLike[str]) -> Path:
+    """Check, before any work, that `path` can be used as an output folder: an existing
+    folder that can be written in, or a new one whose parent exists and can be written
+    in (it is not created here: a refused or failed command leaves no empty folder)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"output folder {path} exists and is not a directory")
+    where = path if path.exists() else path.parent
+    if not where.exists():
+        raise FileNotFoundError(f"output folder {path}: parent directory {where} does not exist")
+    if not where.is_dir():
+        raise ValueError(f"output folder {path}: {where} is not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=where):
+            pass
+    except OSError as exc:
+        raise ValueError(
+            f"output folder {path}: cannot write in {where} ({exc.strerror or exc})"
+        ) from None
+    return path
+
+
+def lock_path(path: str | os.PathLike[str]) -> Path:
+    """The lock file of run file `path`: ``<name>.lock`` beside it."""
+    path = Path(path)
+    return path.with_name(path.name + ".lock")
+
+
+@contextlib.contextmanager
+def run_lock(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Hold the exclusive lock of run file `path` (``fcntl.flock`` on `lock_path`,
+    which holds the holder's pid) for the duration of the ``with`` block.
+
+    A chain holds it while it writes its run file, and `--force` takes it before it
+    moves a file aside, so a file that another process is writing is never moved or
+    written twice: `RunLockedError` naming the holder. The lock file is removed on
+    release (a killed holder leaves it behind, unlocked: the kernel drops the lock
+    with the process, and the next holder takes it over)."""
+    lock = lock_path(path)
+    fd = -1
+    for _ in range(100):
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
+            finally:
+                os.close(fd)
+            raise RunLockedError(
+                f"{path} is in use by another process (pid {holder} holds its lock "
+                f"{lock}); wait for it to finish or stop it first"
+            ) from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False  # removed by the previous holder after we opened it
+        if same:
+            break
+        os.close(fd)
+        fd = -1
+    if fd < 0:  # pragma: no cover - 100 lost races in a row
+        raise RunLockedError(f"{path}: cannot take its lock {lock}")
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        yield lock
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(lock)
+        os.close(fd)
 
 
 def _seed_int(entropy: list[int]) -> int:
@@ -157,6 +264,33 @@ def _json_attr(fh: Any, name: str, path: Path) -> Any:
         raise RunFileError(f"{path}: damaged attribute {name!r} ({exc})") from None
 
 
+def _spec_of(
+    path: Path, record: Any, settings: Mapping[str, Any], params: Mapping[str, Any]
+) -> ChainSpec | None:
+    if record is not None:
+        try:
+            return ChainSpec.from_dict(record)
+        except (ValueError, TypeError, KeyError) as exc:
+            raise RunFileError(f"{path}: damaged attribute 'spec' ({exc})") from None
+    try:
+        return ChainSpec.from_settings(settings, params)
+    except (ValueError, TypeError, KeyError):
+        return None
+
+
+def move_aside(path: Path) -> Path:
+    """Rename `path` to ``<stem>.old-<UTC time>[-k]<suffix>`` (a free name) and return
+    the new path: nothing stored is ever deleted or overwritten."""
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S")
+    for k in range(1000):
+        suffix = f".old-{stamp}" + (f"-{k}" if k else "")
+        new = path.with_name(path.stem + suffix + path.suffix)
+        if not new.exists():
+            os.rename(path, new)
+            return new
+    raise FileExistsError(f"cannot find a free name to move {path} aside")
+
+
 def _write_slot(group: Any, packing: Packing, cycle: int, cache: dict[str, Any]) -> None:
     """Write `packing` into a state slot, in place when the datasets already exist
     (`cache` holds the slot's open dataset handles: h5py lookups are slow)."""
@@ -187,6 +321,7 @@ class RunWriter:
         self.commit = dict(commit)
         self.settings: dict[str, Any] = _json_attr(fh, "settings", path)
         self.params: dict[str, Any] = _json_attr(fh, "params", path)
+        self._spec_record = _json_attr(fh, "spec", path) if "spec" in fh.attrs else None
         self._cache: dict[str, dict[str, Any]] = {"a": {}, "b": {}, "series": {}}
 
     # ------------------------------------------------------------------ creation
@@ -200,8 +335,10 @@ class RunWriter:
         initial: Packing,
         observables: Mapping[str, float],
         commit: Mapping[str, Any],
+        spec: Mapping[str, Any] | None = None,
     ) -> RunWriter:
-        """Create a new run file holding the initial deposit as cycle 0.
+        """Create a new run file holding the initial deposit as cycle 0 (`spec`: the
+        chain's ``ChainSpec.to_dict()``, stored whole).
 
         Refuses to touch an existing file (`FileExistsError`)."""
         import h5py
@@ -217,6 +354,8 @@ class RunWriter:
             fh.attrs["settings"] = json.dumps(dict(settings), sort_keys=True)
             fh.attrs["params"] = json.dumps(dict(params), sort_keys=True)
             fh.attrs["rng"] = json.dumps(RNG_SCHEME, sort_keys=True)
+            if spec is not None:
+                fh.attrs["spec"] = json.dumps(dict(spec), sort_keys=True)
             for key in ("n", "lx", "ly", "seed"):  # plain copies for h5ls / h5dump readers
                 if key in settings:
                     fh.attrs[key] = settings[key]
@@ -232,6 +371,7 @@ class RunWriter:
             self = cls.__new__(cls)
             self.path, self._fh = path, fh
             self.settings, self.params = dict(settings), dict(params)
+            self._spec_record = None if spec is None else json.loads(json.dumps(dict(spec)))
             self._cache = {"a": {}, "b": {}, "series": {}}
             self.commit = {"n_cycles": 0, "n_configs": 0, "state_slot": "b", "state_cycle": -1}
             self._put_series(0, observables)
@@ -350,9 +490,22 @@ class RunWriter:
         new.update(changes)
         self._commit(new)
 
-    def update_settings(self, **changes: Any) -> None:
-        """Change settings that do not alter what is stored (e.g. the target count)."""
-        self.settings.update(changes)
+    @property
+    def spec(self) -> ChainSpec | None:
+        """The chain's `ChainSpec` (rebuilt from the flat settings for a file written
+        before the spec was stored; ``None`` when they do not describe a chain)."""
+        return _spec_of(self.path, self._spec_record, self.settings, self.params)
+
+    @property
+    def has_spec_record(self) -> bool:
+        return self._spec_record is not None
+
+    def update_spec(self, spec: ChainSpec) -> None:
+        """Replace the stored spec (and its flat settings) by `spec`: only changes that
+        do not alter what is stored (more configurations, a larger warm-up budget)."""
+        self._spec_record = spec.to_dict()
+        self.settings = spec.to_settings()
+        self._fh.attrs["spec"] = json.dumps(self._spec_record, sort_keys=True)
         self._fh.attrs["settings"] = json.dumps(self.settings, sort_keys=True)
         self._fh.flush()
 
@@ -392,6 +545,7 @@ class Run(Sequence[Packing]):
             self.settings = _json_attr(fh, "settings", path)
             self.params = _json_attr(fh, "params", path)
             self.rng = _json_attr(fh, "rng", path)
+            self._spec_record = _json_attr(fh, "spec", path) if "spec" in fh.attrs else None
             self.created = str(fh.attrs.get("created", ""))
             n = int(self.commit["n_configs"])
             phi, z, nu, cyc = [], [], [], []
@@ -413,6 +567,12 @@ class Run(Sequence[Packing]):
         self.n_unstable = np.array(nu, dtype=np.int64)
         self.cycles = np.array(cyc, dtype=np.int64)
         self._n = n
+
+    @property
+    def spec(self) -> ChainSpec | None:
+        """The chain's `ChainSpec` as stored (for a file written before the spec was
+        stored: rebuilt from its settings; ``None`` when they do not describe a chain)."""
+        return _spec_of(self.path, self._spec_record, self.settings, self.params)
 
     # decisions of the chain
     @property

@@ -39,9 +39,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        from sim.chains.calibrate import amplitude_for_phi, calibrate
+    from sim import RunFileError
+    from sim.chains.calibrate import amplitude_for_phi, calibrate
+    from sim.chains.checks import check_target_phi
 
+    try:
+        targets = [check_target_phi(t) for t in args.target or []]  # before any work
         table = calibrate(
             args.n,
             args.amplitudes,
@@ -55,17 +58,17 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             out_dir=args.out,
         )
-    except (ValueError, FileExistsError, FileNotFoundError) as exc:
+    except (ValueError, OSError, RunFileError) as exc:
         print(f"bridgestat calibrate: error: {exc}", file=sys.stderr)
         return 2
     print(table.to_csv(), end="")
     if args.out:
         print(f"written: {args.out}/calibration.json, .csv, .png, .pdf")
     rc = 0
-    for target in args.target or []:
+    for target in targets:
         try:
             print(f"Phi = {target}: amplitude A = {amplitude_for_phi(target, table):.4f}")
-        except ValueError as exc:
+        except ValueError as exc:  # outside the measured range: the table says why
             print(f"Phi = {target}: {exc}", file=sys.stderr)
             rc = 1
     return rc

@@ -63,19 +63,45 @@ def add_params_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _params_file(path: str) -> dict[str, Any]:
+    try:
+        with open(path) as fh:
+            text = fh.read()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"--params-file {path}: no such file") from None
+    except OSError as exc:
+        raise ValueError(f"--params-file {path}: cannot read it ({exc.strerror or exc})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(
+            f"--params-file {path}: invalid JSON at line {exc.lineno}, column {exc.colno}: "
+            f"{exc.msg}"
+        ) from None
+    if not isinstance(data, dict):
+        raise ValueError(
+            f"--params-file {path}: expected a JSON object of RestructureParams fields "
+            f'(e.g. {{"mc_sweeps": 500}}), got a JSON {type(data).__name__}'
+        )
+    return data
+
+
 def params_from_args(args: argparse.Namespace) -> Any:
     """`RestructureParams` from --params-file and --param KEY=VALUE (or None)."""
     if not args.param and not args.params_file:
         return None
     import dataclasses
 
-    import sim
+    from sim import RestructureParams
 
-    d: dict[str, Any] = {}
-    if args.params_file:
-        with open(args.params_file) as fh:
-            d.update(json.load(fh))
-    fields = {f.name for f in dataclasses.fields(sim.RestructureParams)}
+    d: dict[str, Any] = _params_file(args.params_file) if args.params_file else {}
+    fields = {f.name for f in dataclasses.fields(RestructureParams)}
+    unknown = sorted(set(d) - fields)
+    if unknown:
+        raise ValueError(
+            f"--params-file {args.params_file}: not RestructureParams field(s) "
+            f"{', '.join(unknown)} (fields: {', '.join(sorted(fields))})"
+        )
     for item in args.param:
         if "=" not in item:
             raise ValueError(f"--param {item!r}: expected KEY=VALUE")
@@ -90,9 +116,7 @@ def params_from_args(args: argparse.Namespace) -> Any:
             d[key] = json.loads(val)
         except json.JSONDecodeError:
             d[key] = val
-    base = sim.RestructureParams().to_dict()
-    base.update(d)
-    return sim.RestructureParams.from_dict(base)
+    return RestructureParams(**d)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -139,169 +163,75 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
-def _calibration_for(
-    args: argparse.Namespace, n: int, lx: float | None, ly: float | None, params: Any, path: Path
-) -> str:
-    """Path of a calibration table matching (n, cell, params); measured if absent."""
-    from sim.chains.calibrate import calibrate, matching_calibration
+def _keywords(args: argparse.Namespace, params: Any) -> dict[str, Any]:
+    """The command-line options as the keywords of `sim.ChainSpec.from_keywords` (the
+    same names; the comma lists --n, --seed, --phi, --amplitude as given)."""
+    return {
+        "n": args.n,
+        "seed": args.seed,
+        "phi": args.phi,
+        "amplitude": args.amplitude,
+        "configs": args.configs,
+        "lx": args.lx,
+        "ly": args.ly,
+        "every": args.every,
+        "warmup": args.warmup,
+        "max_warmup": args.max_warmup,
+        "window": args.window,
+        "min_tau_cycles": args.min_tau_cycles,
+        "spacing_factor": args.spacing_factor,
+        "params": params,
+    }
 
-    if path.exists():
-        matching_calibration(path, n=n, lx=lx, ly=ly, params=params)
-        return str(path)
-    print(
-        f"bridgestat simulate: measuring the Phi(A) calibration for n = {n} into {path}",
-        file=sys.stderr,
-    )
-    table = calibrate(
-        n,
-        args.calibration_amplitudes,
-        seed=0,
+
+def _calibration(args: argparse.Namespace, path: Path, **system: Any) -> Any:
+    """The calibration table at `path`, measured there first when it does not exist."""
+    from sim.chains.calibrate import calibration_for
+
+    if not path.exists():
+        if not path.parent.is_dir():
+            raise FileNotFoundError(f"--calibration {path}: directory {path.parent} does not exist")
+        print(
+            f"bridgestat simulate: measuring the Phi(A) calibration for n = {system['n']} "
+            f"into {path}",
+            file=sys.stderr,
+        )
+    return calibration_for(
+        path,
+        amplitudes=args.calibration_amplitudes,
         cycles=args.calibration_cycles,
-        lx=lx,
-        ly=ly,
-        params=params,
         workers=min(2, len(args.calibration_amplitudes)),
         progress=not args.no_progress,
-    )
-    table.save(path)
-    return str(path)
-
-
-def _run(args: argparse.Namespace) -> int:
-    from sim.chains.chain import (
-        _check_n,
-        check_amplitude,
-        check_target_phi,
-        run_chain,
-        summarize_run,
+        **system,
     )
 
-    # name a bad value before anything (a calibration, a deposit) runs
-    for v in args.n or []:
-        _check_n(v)
-    for v in args.phi or []:
-        check_target_phi(v)
-    for v in args.amplitude or []:
-        check_amplitude(v)
 
-    params = params_from_args(args)
+def _one_chain(args: argparse.Namespace, kw: dict[str, Any], out: Path) -> int:
+    from sim import ChainSpec, run_chain, summarize_run
+    from sim.chains.store import check_run_output
+
     progress = not args.no_progress
-    out = Path(args.out)
-    lists = [v for v in (args.n, args.phi, args.amplitude, args.seed) if v is not None]
-    ensemble = args.sweep is not None or any(len(v) > 1 for v in lists)
-
-    if ensemble:
-        from sim.chains.ensemble import expand_sweep, load_sweep, run_ensemble
-
-        if args.sweep:
-            sweep = load_sweep(args.sweep)
-            given = {
-                k: v
-                for k, v in (("n", args.n), ("seed", args.seed), ("configs", args.configs))
-                if v is not None
-            }
-            if given:
-                raise ValueError(
-                    f"--sweep: set {', '.join(given)} in the sweep file, not on the command line"
-                )
-        else:
-            sweep = {"n": args.n, "seed": args.seed, "configs": args.configs}
-            if args.phi:
-                sweep["phi"] = args.phi
-            if args.amplitude:
-                sweep["amplitude"] = args.amplitude
-            for key in ("lx", "ly", "every", "warmup"):
-                if getattr(args, key) is not None:
-                    sweep[key] = getattr(args, key)
-            for key in ("max_warmup", "window", "min_tau_cycles", "spacing_factor"):
-                if getattr(args, key) is not None:
-                    sweep[key] = getattr(args, key)
-            if params is not None:
-                sweep["params"] = params.to_dict()
-            if args.calibration:
-                sweep["calibration"] = args.calibration
-        missing = [k for k in ("n", "seed", "configs") if sweep.get(k) is None]
-        if missing:
-            raise ValueError(f"missing {', '.join('--' + m for m in missing)}")
-        if out.suffix.lower() in (".h5", ".hdf5"):
-            raise ValueError(f"--out {out}: an ensemble writes a directory of run files")
-        out.mkdir(parents=True, exist_ok=True)
-        if "phi" in sweep and sweep.get("calibration") is None:
-            p = sweep.get("params")
-            import sim
-
-            pobj = sim.RestructureParams.from_dict(p) if p else None
-            ns = sweep["n"] if isinstance(sweep["n"], list) else [sweep["n"]]
-            sweep["calibration"] = {
-                str(n): _calibration_for(
-                    args, n, sweep.get("lx"), sweep.get("ly"), pobj, out / f"calibration_n{n}.json"
-                )
-                for n in ns
-            }
-        specs = expand_sweep(sweep)
-        results = run_ensemble(
-            specs,
-            out_dir=out,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            resume=args.resume,
-            force=args.force,
-            progress=progress,
-        )
-        bad = [r for r in results if not r["ok"]]
-        for r in results:
-            state = "ok" if r["ok"] else f"FAILED: {r['error']}"
-            extra = ""
-            if r["ok"] and "phi_mean" in r:
-                extra = (
-                    f" Phi = {r['phi_mean']:.4f} +- {r['phi_se']:.4f}, Z = {r['Z_mean']:.3f},"
-                    f" tau = {r['tau_phi']}, warm-up {r['warmup_cycles']}"
-                )
-            print(f"{r['file']}: {state}{extra}")
-        print(f"summary: {out / 'ensemble_summary.json'}")
-        return 1 if bad else 0
-
-    # ---- one chain
-    single = {
-        k: (v[0] if v else None)
-        for k, v in (
-            ("n", args.n),
-            ("seed", args.seed),
-            ("phi", args.phi),
-            ("amplitude", args.amplitude),
-        )
-    }
-    calibration = None
-    if single["phi"] is not None and not (args.resume and out.exists()):
-        if single["n"] is None:
-            raise ValueError("missing --n")
-        cpath = (
-            Path(args.calibration)
-            if args.calibration
-            else out.parent / f"calibration_n{single['n']}.json"
-        )
-        calibration = _calibration_for(args, single["n"], args.lx, args.ly, params, cpath)
-    path = run_chain(
-        out,
-        n=single["n"],
-        configs=args.configs,
-        seed=single["seed"],
-        lx=args.lx,
-        ly=args.ly,
-        amplitude=single["amplitude"],
-        phi=single["phi"],
-        calibration=calibration,
-        params=params,
-        every=args.every,
-        warmup=args.warmup,
-        max_warmup=args.max_warmup,
-        window=args.window,
-        min_tau_cycles=args.min_tau_cycles,
-        spacing_factor=args.spacing_factor,
-        resume=args.resume,
-        force=args.force,
-        progress=progress,
-    )
+    kw = {k: (v[0] if isinstance(v, list) else v) for k, v in kw.items()}
+    if args.resume:
+        if not out.exists():
+            raise FileNotFoundError(
+                f"--out {out}: no such run file to resume (leave out --resume to start it)"
+            )
+        path = run_chain(out, resume=True, progress=progress, **kw)
+    else:
+        check_run_output(out)  # before a calibration or a deposit runs
+        if kw["phi"] is not None:
+            # every other setting is named before the calibration (minutes) runs
+            ChainSpec.from_keywords(**{**kw, "phi": None})
+            cpath = (
+                Path(args.calibration)
+                if args.calibration
+                else out.parent / f"calibration_n{kw['n']}.json"
+            )
+            system = {"n": kw["n"], "lx": kw["lx"], "ly": kw["ly"], "params": kw["params"]}
+            kw["calibration"] = _calibration(args, cpath, **system)
+        spec = ChainSpec.from_keywords(**kw)
+        path = run_chain(spec, out, force=args.force, progress=progress)
     s = summarize_run(path)
     keys = (
         "configs",
@@ -321,13 +251,77 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ensemble(args: argparse.Namespace, kw: dict[str, Any], out: Path) -> int:
+    from sim.chains.checks import check_n, check_target_phi
+    from sim.chains.ensemble import expand_sweep, load_sweep, run_ensemble
+    from sim.chains.store import check_output_dir
+
+    if out.suffix.lower() in (".h5", ".hdf5"):
+        raise ValueError(f"--out {out}: an ensemble writes a directory of run files")
+    check_output_dir(out)
+    if args.sweep:
+        sweep = load_sweep(args.sweep)
+        given = [k for k in ("n", "seed", "configs") if kw[k] is not None]
+        if given:
+            raise ValueError(
+                f"--sweep: set {', '.join(given)} in the sweep file, not on the command line"
+            )
+    else:
+        sweep = {k: v for k, v in kw.items() if v is not None}
+        if args.calibration:
+            sweep["calibration"] = args.calibration
+        missing = [k for k in ("n", "seed", "configs") if sweep.get(k) is None]
+        if missing:
+            raise ValueError(f"missing {', '.join('--' + m for m in missing)}")
+    ns = sweep["n"] if isinstance(sweep.get("n"), list) else [sweep.get("n")]
+    for n in ns:
+        check_n(n)
+    phis = sweep.get("phi")
+    for phi in phis if isinstance(phis, list) else [] if phis is None else [phis]:
+        check_target_phi(phi)
+    if "phi" in sweep and sweep.get("calibration") is None:
+        out.mkdir(exist_ok=True)
+        system = {"lx": sweep.get("lx"), "ly": sweep.get("ly"), "params": sweep.get("params")}
+        sweep["calibration"] = {
+            str(n): _calibration(args, out / f"calibration_n{n}.json", n=n, **system) for n in ns
+        }
+    results = run_ensemble(
+        expand_sweep(sweep),
+        out_dir=out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        force=args.force,
+        progress=not args.no_progress,
+    )
+    for r in results:
+        state = "ok" if r["ok"] else f"FAILED: {r['error']}"
+        extra = ""
+        if r["ok"] and "phi_mean" in r:
+            extra = (
+                f" Phi = {r['phi_mean']:.4f} +- {r['phi_se']:.4f}, Z = {r['Z_mean']:.3f},"
+                f" tau = {r['tau_phi']}, warm-up {r['warmup_cycles']}"
+            )
+        print(f"{r['file']}: {state}{extra}")
+    print(f"summary: {out / 'ensemble_summary.json'}")
+    return 1 if any(not r["ok"] for r in results) else 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    kw = _keywords(args, params_from_args(args))
+    out = Path(args.out)
+    lists = [v for v in (args.n, args.phi, args.amplitude, args.seed) if v is not None]
+    if args.sweep is not None or any(len(v) > 1 for v in lists):
+        return _ensemble(args, kw, out)
+    return _one_chain(args, kw, out)
+
+
 def run(args: argparse.Namespace) -> int:
-    from sim.chains.chain import SteadyStateError
-    from sim.chains.store import RunFileError
+    from sim import RunFileError, SteadyStateError
 
     try:
         return _run(args)
-    except (ValueError, FileExistsError, FileNotFoundError, RunFileError) as exc:
+    except (ValueError, OSError, RunFileError) as exc:
         print(f"bridgestat simulate: error: {exc}", file=sys.stderr)
         return 2
     except SteadyStateError as exc:

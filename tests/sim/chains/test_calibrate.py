@@ -110,12 +110,12 @@ def test_phi_falls_with_the_amplitude(tmp_path, capsys):
             "--out",
             str(out),
             "--target",
-            "0.9",
+            "0.7",
             "--no-progress",
         ]
     )
-    assert rc == 1  # the 0.9 target is refused, the table is written
-    assert "phi (target volume fraction)" in capsys.readouterr().err
+    assert rc == 1  # the 0.7 target is outside the measured range; the table is written
+    assert "outside the calibrated range" in capsys.readouterr().err
     t = CalibrationTable.load(out / "calibration.json")
     for ext in ("csv", "png", "pdf"):
         assert (out / f"calibration.{ext}").stat().st_size > 0

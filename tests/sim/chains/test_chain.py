@@ -11,13 +11,9 @@ import numpy as np
 import pytest
 
 import sim
-from sim.chains.chain import (
-    autocorrelation_time,
-    block_mean_error,
-    default_cell,
-    detect_steady_state,
-    run_chain,
-)
+from sim.chains.chain import run_chain
+from sim.chains.spec import default_cell
+from sim.chains.timeseries import autocorrelation_time, block_mean_error, detect_steady_state
 
 
 def ar1(a, n, seed, x0=0.0):
@@ -118,7 +114,6 @@ def test_default_cell_gives_the_stated_height():
         ({"n": 10**9}, "n (number of spheres)"),
         ({"n": 2.5}, "n (number of spheres)"),
         ({"amplitude": -0.1}, "amplitude"),
-        ({"amplitude": 50.0}, "amplitude"),
         ({"amplitude": float("nan")}, "amplitude"),
         ({"phi": 0.9}, "phi (target volume fraction)"),
         ({"phi": -0.5}, "phi (target volume fraction)"),
@@ -136,6 +131,27 @@ def test_bad_input_is_refused_naming_the_parameter(tmp_path, kwargs, word):
     out = tmp_path / "r.h5"
     with pytest.raises(ValueError, match=word.replace("(", r"\(").replace(")", r"\)")):
         run_chain(out, progress=False, **base)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("a", [-0.1, float("nan"), float("inf"), 0.0, 10.0, 50.0, 1e6, "0.3"])
+def test_the_amplitude_has_one_validator(tmp_path, a):
+    """The chain refuses exactly the amplitudes that `RestructureParams` refuses (it has
+    no rule of its own), with the same message."""
+    try:
+        sim.RestructureParams(amplitude=a)
+    except ValueError as exc:
+        expected = str(exc)
+    else:
+        expected = None
+    out = tmp_path / "r.h5"
+    kw = {"n": 10**9, "configs": 2, "seed": 1, "amplitude": a}  # a valid amplitude fails on n
+    with pytest.raises(ValueError) as info:
+        run_chain(out, progress=False, **kw)
+    if expected is None:
+        assert "n (number of spheres)" in str(info.value)
+    else:
+        assert str(info.value) == expected
     assert not out.exists()
 
 
@@ -286,7 +302,7 @@ def test_interrupted_detection_phases_resume_identically(tmp_path, monkeypatch, 
     assert 0 < kill_at < ref.cycles[0]
     import sim.chains.chain as chain
 
-    real = chain._cycle
+    real = chain.restructure_cycle
 
     def dying(packing, params, seed, k):
         if k == kill_at:
@@ -294,11 +310,11 @@ def test_interrupted_detection_phases_resume_identically(tmp_path, monkeypatch, 
         return real(packing, params, seed, k)
 
     out = tmp_path / "part.h5"
-    monkeypatch.setattr(chain, "_cycle", dying)
+    monkeypatch.setattr(chain, "restructure_cycle", dying)
     with pytest.raises(_Killed):
         run_chain(out, **kw)
     assert sim.load_run(out).commit["state_cycle"] == kill_at - 1
-    monkeypatch.setattr(chain, "_cycle", real)
+    monkeypatch.setattr(chain, "restructure_cycle", real)
     got = sim.load_run(run_chain(out, resume=True, progress=False))
     assert (got.warmup_cycles, got.tau_phi, got.spacing) == (
         ref.warmup_cycles,

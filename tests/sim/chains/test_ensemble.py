@@ -21,36 +21,52 @@ def test_expand_sweep_is_the_cartesian_product():
     specs = expand_sweep(
         {"n": [200, 300], "amplitude": [0.1, 0.3, 0.5], "seeds": [1, 2], "configs": 4, "every": 2}
     )
-    assert len(specs) == 12
-    assert {(s["n"], s["amplitude"], s["seed"]) for s in specs} == {
+    assert len(specs) == 12 and all(isinstance(s, sim.ChainSpec) for s in specs)
+    assert {(s.n, s.params.amplitude, s.seed) for s in specs} == {
         (n, a, s) for n in (200, 300) for a in (0.1, 0.3, 0.5) for s in (1, 2)
     }
-    assert all(s["configs"] == 4 and s["every"] == 2 for s in specs)
+    assert all(s.sampling.configs == 4 and s.sampling.every == 2 for s in specs)
     assert len({chain_filename(s) for s in specs}) == 12
-    assert chain_filename({"n": 200, "phi": 0.58, "seed": 3}) == "n200_phi0.58_seed3.h5"
+    one = sim.ChainSpec.from_keywords(n=200, amplitude=0.3, seed=3, configs=1)
+    assert chain_filename(one) == "n200_A0.3_seed3.h5"
 
 
-def test_phi_sweeps_take_a_calibration_per_n():
-    specs = expand_sweep(
-        {
-            "n": [200, 300],
-            "phi": [0.56],
-            "seed": 1,
-            "configs": 2,
-            "calibration": {"200": "a.json", "300": "b.json"},
-        }
+def _table(n, path):
+    t = sim.CalibrationTable(
+        n=n,
+        lx=5.0,
+        ly=5.0,
+        seed=0,
+        cycles=100,
+        params={k: v for k, v in sim.RestructureParams().to_dict().items() if k != "amplitude"},
+        amplitude=(0.1, 0.3, 0.5),
+        phi=(0.575, 0.55, 0.54),
+        phi_se=(0.002,) * 3,
+        Z=(4.5,) * 3,
+        Z_se=(0.01,) * 3,
+        tau_phi=(2.0,) * 3,
+        warmup=(10,) * 3,
+        steady=(True,) * 3,
+        unstable=(0.0,) * 3,
     )
-    assert {s["n"]: s["calibration"] for s in specs} == {200: "a.json", 300: "b.json"}
+    t.save(path)
+    return t
+
+
+def test_phi_sweeps_take_a_calibration_per_n(tmp_path):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    ta, tb = _table(200, a), _table(300, b)
+    sweep = {"n": [200, 300], "phi": [0.56], "seed": 1, "configs": 2, "lx": 5.0, "ly": 5.0}
+    specs = expand_sweep({**sweep, "calibration": {"200": str(a), "300": str(b)}})
+    assert {s.n: s.calibration for s in specs} == {200: ta, 300: tb}
+    assert all(s.target_phi == 0.56 for s in specs)
+    assert chain_filename(specs[0]) == "n200_phi0.56_seed1.h5"
+    # the amplitude is the table's interpolation at the target
+    assert specs[0].params.amplitude == sim.amplitude_for_phi(0.56, ta)
     with pytest.raises(ValueError, match="no entry for n = 300"):
-        expand_sweep(
-            {
-                "n": [200, 300],
-                "phi": [0.56],
-                "seed": 1,
-                "configs": 2,
-                "calibration": {"200": "a.json"},
-            }
-        )
+        expand_sweep({**sweep, "calibration": {"200": str(a)}})
+    with pytest.raises(ValueError, match="n = 200"):  # a table measured for another n
+        expand_sweep({**sweep, "calibration": {"200": str(b), "300": str(b)}})
 
 
 @pytest.mark.parametrize(
@@ -62,6 +78,8 @@ def test_phi_sweeps_take_a_calibration_per_n():
         ({"n": 200, "seed": 1, "configs": 2, "amplitude": 0.3, "colour": 1}, "colour"),
         ({"n": [], "seed": 1, "configs": 2, "amplitude": 0.3}, "n is an empty list"),
         ({"n": 200, "seed": [1, 1], "configs": 2, "amplitude": 0.3}, "share a file name"),
+        ({"n": 200, "seed": 1, "configs": 2, "amplitude": 0.3, "window": 2}, "window"),
+        ({"n": 200, "seed": 1, "configs": 2, "amplitude": -1.0}, "amplitude"),
     ],
 )
 def test_bad_sweeps_are_refused(sweep, word):
@@ -117,7 +135,7 @@ def test_local_processes_and_dask_give_the_serial_result(tmp_path):
 
     serial = run_ensemble(dict(TINY), out_dir=tmp_path / "serial", workers=1, progress=False)
     assert [r["ok"] for r in serial] == [True, True]
-    names = [chain_filename({"n": 250, "amplitude": 0.3, "seed": s}) for s in (1, 2)]
+    names = [f"n250_A0.3_seed{s}.h5" for s in (1, 2)]
     assert [r["file"] for r in serial] == [str(tmp_path / "serial" / n) for n in names]
 
     pool = run_ensemble(dict(TINY), out_dir=tmp_path / "pool", workers=2, progress=False)
@@ -153,16 +171,9 @@ def test_local_processes_and_dask_give_the_serial_result(tmp_path):
 def test_a_failing_chain_is_reported_not_hidden(tmp_path):
     res = run_ensemble(
         [
-            {
-                "n": 20,
-                "lx": 5.0,
-                "ly": 5.0,
-                "amplitude": 0.3,
-                "seed": 1,
-                "configs": 1,
-                "every": 1,
-                "warmup": 0,
-            }
+            sim.ChainSpec.from_keywords(
+                n=20, lx=5.0, ly=5.0, amplitude=0.3, seed=1, configs=1, every=1, warmup=0
+            )
         ],
         out_dir=tmp_path,
         workers=1,
