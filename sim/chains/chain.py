@@ -49,6 +49,7 @@ from ..observables import coordination, volume_fraction
 from ..packing import Packing
 from .spec import ChainSpec
 from .store import (
+    COMMIT_BOOKKEEPING,
     RunFileError,
     RunWriter,
     check_run_output,
@@ -329,11 +330,7 @@ def _drive(writer: RunWriter, spec: ChainSpec, *, progress: bool) -> Path:
     configs = spec.sampling.configs
     packing, c = writer.state()
     series_lists = {k: list(v) for k, v in writer.series().items()}
-    commit = {
-        k: v
-        for k, v in writer.commit.items()
-        if k not in ("n_cycles", "n_configs", "state_slot", "state_cycle")
-    }
+    commit = {k: v for k, v in writer.commit.items() if k not in COMMIT_BOOKKEEPING}
     n_cfg = int(writer.commit["n_configs"])
     if commit["phase"] == "failed":
         raise SteadyStateError(f"{writer.path}: {commit.get('failure')}")

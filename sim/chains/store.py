@@ -30,6 +30,16 @@ slot: because cycle ``k`` draws its randomness from ``SeedSequence([seed, 0, k])
 only (see `cycle_seed`), the resumed chain is identical, bit for bit, to an
 uninterrupted one.
 
+**Integrity.** Every stored configuration and every checkpoint slot carries the SHA-256
+of its arrays (names, dtypes, shapes and bytes) and of its attributes (``sha256``
+attribute), and the commit record carries the SHA-256 of the committed per-cycle series
+(``series_sha256``) and of the file's header attributes (``header_sha256``: settings,
+params, spec, rng). `load_run`, ``run[k]`` and a resume (`RunWriter.open`) verify them
+and refuse a damaged file with `RunFileError` naming what is damaged (which
+configuration, the checkpoint slot, the series, the header): a shifted sphere or a
+flipped bit is never used. Files written before the checksums existed (no root
+attribute ``integrity``) still load, with ``Run.verified = False``.
+
 HDF5 itself is not journaled: a kill *inside* a metadata write (a few milliseconds per
 cycle, against the seconds a cycle takes) can in principle damage the file; such a
 file is reported as truncated / unreadable, never silently used. Files are written
@@ -42,6 +52,7 @@ from __future__ import annotations
 import contextlib
 import datetime
 import fcntl
+import hashlib
 import json
 import os
 import tempfile
@@ -66,6 +77,17 @@ RNG_SCHEME = {
 
 _SERIES = {"phi": np.float64, "Z": np.float64, "n_unstable": np.int64, "wall_s": np.float64}
 _SERIES_CHUNK = 1024
+INTEGRITY = "sha256"  # root attribute of files whose data carry checksums
+#: bookkeeping entries of the commit record (not decisions of the chain)
+COMMIT_BOOKKEEPING = (
+    "n_cycles",
+    "n_configs",
+    "state_slot",
+    "state_cycle",
+    "series_sha256",
+    "header_sha256",
+)
+_HEADER_ATTRS = ("settings", "params", "spec", "rng")
 
 
 class RunFileError(ValueError):
@@ -291,6 +313,119 @@ def move_aside(path: Path) -> Path:
     raise FileExistsError(f"cannot find a free name to move {path} aside")
 
 
+def array_digest(arrays: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
+    """SHA-256 of named arrays (name, dtype, shape and bytes, in name order) and of the
+    JSON of `meta`: the checksum of a stored configuration or checkpoint."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    h.update(json.dumps(dict(meta), sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _series_rows(series: Mapping[str, np.ndarray]) -> bytes:
+    """The per-cycle series as bytes, cycle by cycle (the running checksum's input)."""
+    cols = [np.ascontiguousarray(series[k], dtype=dt).view(np.uint64) for k, dt in _SERIES.items()]
+    return np.column_stack(cols).tobytes() if cols[0].size else b""
+
+
+def _header_digest(fh: Any) -> str:
+    h = hashlib.sha256()
+    for name in _HEADER_ATTRS:
+        raw = fh.attrs.get(name)
+        if isinstance(raw, bytes):
+            raw = raw.decode()
+        h.update(f"{name}|{'' if raw is None else raw}|".encode())
+    return h.hexdigest()
+
+
+def _config_meta(attrs: Any) -> dict[str, Any]:
+    return {
+        "phi": float(attrs["phi"]),
+        "Z": float(attrs["Z"]),
+        "n_unstable": int(attrs["n_unstable"]),
+        "cycle": int(attrs["cycle"]),
+        "cycle_seed": str(attrs["cycle_seed"]),
+    }
+
+
+def _stored(attrs: Any, key: str) -> str | None:
+    v = attrs.get(key)
+    return v.decode() if isinstance(v, bytes) else (None if v is None else str(v))
+
+
+@contextlib.contextmanager
+def _reading(path: Path, what: str) -> Iterator[None]:
+    """Map what HDF5 (or a damaged value) raises while reading `what` to `RunFileError`."""
+    try:
+        yield
+    except RunFileError:
+        raise
+    except (OSError, KeyError, RuntimeError, ValueError, TypeError) as exc:
+        raise RunFileError(
+            f"{path}: damaged: cannot read {what} ({type(exc).__name__}: {exc})"
+        ) from None
+
+
+def _read_config(fh: Any, k: int, path: Path, *, verify: bool) -> Packing:
+    """Configuration `k`, checked against its checksum when `verify`."""
+    name = _config_name(k)
+    with _reading(path, f"configuration {k} (/configs/{name})"):
+        if name not in fh["configs"]:
+            raise RunFileError(f"{path}: truncated: committed configuration {k} missing")
+        grp = fh["configs"][name]
+        arrays = {key: grp[key][()] for key in grp.keys()}
+        if verify:
+            want = _stored(grp.attrs, "sha256")
+            if want is None:
+                raise RunFileError(
+                    f"{path}: damaged: configuration {k} (/configs/{name}) has no checksum"
+                )
+            if array_digest(arrays, _config_meta(grp.attrs)) != want:
+                raise RunFileError(
+                    f"{path}: damaged: configuration {k} (/configs/{name}) does not match "
+                    "its checksum (edited or corrupted); it is not used"
+                )
+        return Packing.from_arrays(arrays)
+
+
+def _read_slot(fh: Any, slot: str, cycle: int, path: Path, *, verify: bool) -> Packing:
+    """The checkpoint in state slot `slot` (committed at `cycle`), checked when `verify`."""
+    with _reading(path, f"the checkpoint (state slot {slot!r}, /state/{slot})"):
+        grp = fh["state"][slot]
+        arrays = {key: grp[key][()] for key in grp.keys()}
+        cyc = int(grp.attrs["cycle"])
+        if cyc != int(cycle):
+            raise RunFileError(
+                f"{path}: damaged: state slot holds cycle {cyc}, commit says {cycle}"
+            )
+        if verify:
+            want = _stored(grp.attrs, "sha256")
+            if want is None or array_digest(arrays, {"cycle": cyc}) != want:
+                raise RunFileError(
+                    f"{path}: damaged: the checkpoint (state slot {slot!r}, cycle {cyc}) does "
+                    "not match its checksum (edited or corrupted); the run cannot be "
+                    "continued from it"
+                )
+        return Packing.from_arrays(arrays)
+
+
+def _verify_header_and_series(
+    fh: Any, commit: Mapping[str, Any], series: Mapping[str, np.ndarray], path: Path
+) -> None:
+    if commit.get("header_sha256") != _header_digest(fh):
+        raise RunFileError(
+            f"{path}: damaged: the header attributes (settings, params, spec, rng) do not "
+            "match the committed checksum"
+        )
+    if commit.get("series_sha256") != hashlib.sha256(_series_rows(series)).hexdigest():
+        raise RunFileError(
+            f"{path}: damaged: the per-cycle series (/series) do not match the committed checksum"
+        )
+
+
 def _write_slot(group: Any, packing: Packing, cycle: int, cache: dict[str, Any]) -> None:
     """Write `packing` into a state slot, in place when the datasets already exist
     (`cache` holds the slot's open dataset handles: h5py lookups are slow)."""
@@ -306,6 +441,7 @@ def _write_slot(group: Any, packing: Packing, cycle: int, cache: dict[str, Any])
             ds = group.create_dataset(name, data=arr)  # contiguous: in-place overwrites later
         cache[name] = ds
     group.attrs["cycle"] = int(cycle)
+    group.attrs["sha256"] = array_digest(packing.to_arrays(), {"cycle": int(cycle)})
 
 
 class RunWriter:
@@ -323,6 +459,9 @@ class RunWriter:
         self.params: dict[str, Any] = _json_attr(fh, "params", path)
         self._spec_record = _json_attr(fh, "spec", path) if "spec" in fh.attrs else None
         self._cache: dict[str, dict[str, Any]] = {"a": {}, "b": {}, "series": {}}
+        self.checksums = _stored(fh.attrs, "integrity") == INTEGRITY
+        self._header = _header_digest(fh)
+        self._series_hash = hashlib.sha256()
 
     # ------------------------------------------------------------------ creation
     @classmethod
@@ -354,6 +493,7 @@ class RunWriter:
             fh.attrs["settings"] = json.dumps(dict(settings), sort_keys=True)
             fh.attrs["params"] = json.dumps(dict(params), sort_keys=True)
             fh.attrs["rng"] = json.dumps(RNG_SCHEME, sort_keys=True)
+            fh.attrs["integrity"] = INTEGRITY
             if spec is not None:
                 fh.attrs["spec"] = json.dumps(dict(spec), sort_keys=True)
             for key in ("n", "lx", "ly", "seed"):  # plain copies for h5ls / h5dump readers
@@ -373,6 +513,9 @@ class RunWriter:
             self.settings, self.params = dict(settings), dict(params)
             self._spec_record = None if spec is None else json.loads(json.dumps(dict(spec)))
             self._cache = {"a": {}, "b": {}, "series": {}}
+            self.checksums = True
+            self._header = _header_digest(fh)
+            self._series_hash = hashlib.sha256()
             self.commit = {"n_cycles": 0, "n_configs": 0, "state_slot": "b", "state_cycle": -1}
             self._put_series(0, observables)
             _write_slot(st["a"], initial, 0, self._cache["a"])
@@ -391,17 +534,27 @@ class RunWriter:
         path = Path(path)
         fh = _open_h5(path, "r+")
         try:
-            _check_format(fh, path)
-            commit = _json_attr(fh, "commit", path)
-            self = cls(path, fh, commit)
-            n_cfg = int(commit["n_configs"])
-            for name in list(fh["configs"].keys()):
-                if not name.isdigit() or int(name) >= n_cfg:
-                    del fh["configs"][name]  # uncommitted leftover of a kill
-            for k in range(n_cfg):
-                if _config_name(k) not in fh["configs"]:
-                    raise RunFileError(f"{path}: truncated: committed configuration {k} missing")
-            fh.flush()
+            with _reading(path, "the run file"):
+                _check_format(fh, path)
+                commit = _json_attr(fh, "commit", path)
+                self = cls(path, fh, commit)
+                n_cfg = int(commit["n_configs"])
+                for name in list(fh["configs"].keys()):
+                    if not name.isdigit() or int(name) >= n_cfg:
+                        del fh["configs"][name]  # uncommitted leftover of a kill
+                for k in range(n_cfg):
+                    if _config_name(k) not in fh["configs"]:
+                        raise RunFileError(
+                            f"{path}: truncated: committed configuration {k} missing"
+                        )
+                series = self.series()
+                if self.checksums:  # verify everything before the chain continues
+                    _verify_header_and_series(fh, commit, series, path)
+                    for k in range(n_cfg):
+                        _read_config(fh, k, path, verify=True)
+                    self.state()
+                self._series_hash = hashlib.sha256(_series_rows(series))
+                fh.flush()
         except BaseException:
             fh.close()
             raise
@@ -410,20 +563,17 @@ class RunWriter:
     # ------------------------------------------------------------------ state
     def state(self) -> tuple[Packing, int]:
         """The chain's current packing and its cycle (from the active state slot)."""
-        slot = self._fh["state"][self.commit["state_slot"]]
-        pk = Packing.read_hdf5_group(slot)
-        cyc = int(slot.attrs["cycle"])
-        if cyc != int(self.commit["state_cycle"]):
-            raise RunFileError(
-                f"{self.path}: damaged: state slot holds cycle {cyc}, commit says "
-                f"{self.commit['state_cycle']}"
-            )
+        cyc = int(self.commit["state_cycle"])
+        pk = _read_slot(self._fh, self.commit["state_slot"], cyc, self.path, verify=self.checksums)
         return pk, cyc
 
     def series(self) -> dict[str, np.ndarray]:
         """The committed per-cycle series (index = cycle)."""
         n = int(self.commit["n_cycles"])
-        return {k: self._fh["series"][k][:n] for k in _SERIES}
+        with _reading(self.path, "the per-cycle series (/series)"):
+            if any(self._fh["series"][k].shape[0] < n for k in _SERIES):
+                raise RunFileError(f"{self.path}: truncated: series shorter than {n} cycles")
+            return {k: self._fh["series"][k][:n] for k in _SERIES}
 
     def config_cycles(self) -> np.ndarray:
         n = int(self.commit["n_configs"])
@@ -441,12 +591,17 @@ class RunWriter:
                 ds = cache[name] = self._fh["series"][name]
             if ds.shape[0] <= cycle:
                 ds.resize(((cycle // _SERIES_CHUNK + 1) * _SERIES_CHUNK,))
-            ds[cycle] = dt(obs.get(name, np.nan if dt is np.float64 else -1))
+            value = dt(obs.get(name, np.nan if dt is np.float64 else -1))
+            ds[cycle] = value
+            self._series_hash.update(np.asarray(value).tobytes())  # cycle `cycle`'s row
 
     def _commit(self, commit: Mapping[str, Any]) -> None:
-        self._fh.attrs["commit"] = json.dumps(dict(commit), sort_keys=True)
+        new = dict(commit)
+        new["series_sha256"] = self._series_hash.hexdigest()
+        new["header_sha256"] = self._header
+        self._fh.attrs["commit"] = json.dumps(new, sort_keys=True)
         self._fh.flush()
-        self.commit = dict(commit)
+        self.commit = new
 
     def append_cycle(
         self,
@@ -474,6 +629,7 @@ class RunWriter:
             grp.attrs["n_unstable"] = int(obs["n_unstable"])
             grp.attrs["cycle"] = int(cycle)
             grp.attrs["cycle_seed"] = str(cycle_seed(self.settings["seed"], cycle))
+            grp.attrs["sha256"] = array_digest(packing.to_arrays(), _config_meta(grp.attrs))
             n_cfg += 1
         slot = "b" if self.commit["state_slot"] == "a" else "a"
         _write_slot(self._fh["state"][slot], packing, cycle, self._cache[slot])
@@ -507,7 +663,8 @@ class RunWriter:
         self.settings = spec.to_settings()
         self._fh.attrs["spec"] = json.dumps(self._spec_record, sort_keys=True)
         self._fh.attrs["settings"] = json.dumps(self.settings, sort_keys=True)
-        self._fh.flush()
+        self._header = _header_digest(self._fh)
+        self._commit(self.commit)  # the header checksum follows at once
 
     def close(self) -> None:
         if self._fh:
@@ -527,19 +684,25 @@ class Run(Sequence[Packing]):
 
     **Attributes:**
 
+    - `spec`: the chain's `ChainSpec` (``None`` for a file whose settings do not
+      describe a chain).
     - `params`: the `RestructureParams` of the run as a dict (``to_dict``), or the
       `sim.RestructureParams` object via `restructure_params()`.
-    - `settings`: the chain settings (n, lx, ly, seed, configs, every, warm-up rules...).
+    - `settings`: the chain settings as a flat dict (``ChainSpec.to_settings``).
     - `phi`, `Z`, `n_unstable`, `cycles`: per-configuration arrays.
     - `series`: per-cycle arrays (``phi``, ``Z``, ``n_unstable``, ``wall_s``;
       index 0 = the initial deposit).
     - `warmup_cycles`, `tau_phi`, `spacing`, `phase`: the chain's decisions.
+    - `verified`: True when the file carries checksums and they were verified on load
+      (every configuration, the checkpoint, the series, the header); False for a file
+      written before the checksums existed (or loaded with ``verify=False``).
+      ``run[k]`` verifies configuration k again when it reads it.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, verify: bool = True) -> None:
         path = Path(path)
         self.path = path
-        with _open_h5(path, "r") as fh:
+        with _open_h5(path, "r") as fh, _reading(path, "the run file"):
             _check_format(fh, path)
             self.commit = _json_attr(fh, "commit", path)
             self.settings = _json_attr(fh, "settings", path)
@@ -547,6 +710,7 @@ class Run(Sequence[Packing]):
             self.rng = _json_attr(fh, "rng", path)
             self._spec_record = _json_attr(fh, "spec", path) if "spec" in fh.attrs else None
             self.created = str(fh.attrs.get("created", ""))
+            self._checksums = _stored(fh.attrs, "integrity") == INTEGRITY
             n = int(self.commit["n_configs"])
             phi, z, nu, cyc = [], [], [], []
             for k in range(n):
@@ -562,6 +726,14 @@ class Run(Sequence[Packing]):
             if any(fh["series"][k].shape[0] < nc for k in _SERIES):
                 raise RunFileError(f"{path}: truncated: series shorter than {nc} cycles")
             self.series = {k: fh["series"][k][:nc] for k in _SERIES}
+            self.verified = bool(self._checksums and verify)
+            if self.verified:
+                _verify_header_and_series(fh, self.commit, self.series, path)
+                for k in range(n):
+                    _read_config(fh, k, path, verify=True)
+                _read_slot(
+                    fh, self.commit["state_slot"], self.commit["state_cycle"], path, verify=True
+                )
         self.phi = np.array(phi, dtype=np.float64)
         self.Z = np.array(z, dtype=np.float64)
         self.n_unstable = np.array(nu, dtype=np.int64)
@@ -623,12 +795,12 @@ class Run(Sequence[Packing]):
         if not 0 <= k < self._n:
             raise IndexError(f"{self.path}: configuration {k} out of range (0..{self._n - 1})")
         with _open_h5(self.path, "r") as fh:
-            return Packing.read_hdf5_group(fh["configs"][_config_name(k)])
+            return _read_config(fh, k, self.path, verify=self._checksums)
 
     def __iter__(self) -> Iterator[Packing]:
         with _open_h5(self.path, "r") as fh:
             for k in range(self._n):
-                yield Packing.read_hdf5_group(fh["configs"][_config_name(k)])
+                yield _read_config(fh, k, self.path, verify=self._checksums)
 
     def __repr__(self) -> str:
         return (
@@ -637,9 +809,11 @@ class Run(Sequence[Packing]):
         )
 
 
-def load_run(path: str | os.PathLike[str]) -> Run:
+def load_run(path: str | os.PathLike[str], *, verify: bool = True) -> Run:
     """Open a stored run: a sequence (len = stored configurations) of `Packing`, with the
-    run's parameters (`.params`), per-configuration `.phi`, `.Z`, `.cycles` and the
-    chain's metadata (`Run`). Raises `RunFileError` for a foreign ("not a bridgestat
-    run") or truncated file, `FileNotFoundError` when there is no file."""
-    return Run(path)
+    run's spec (`.spec`), parameters (`.params`), per-configuration `.phi`, `.Z`,
+    `.cycles` and the chain's metadata (`Run`). Every checksum of the file is verified
+    (`verify`; ``Run.verified`` says whether the file had them). Raises `RunFileError`
+    for a foreign ("not a bridgestat run"), truncated or damaged file (naming what is
+    damaged), `FileNotFoundError` when there is no file."""
+    return Run(path, verify=verify)

@@ -177,14 +177,17 @@ def test_old_run_files_without_a_spec_load_and_resume(tmp_path):
     )
     old = tmp_path / "old.h5"
     sim.run_chain(TINY, old, progress=False)
-    with h5py.File(old, "r+") as fh:
+    with h5py.File(old, "r+") as fh:  # what an older version wrote: no spec, no checksums
         del fh.attrs["spec"]
+        del fh.attrs["integrity"]
+        for grp in [*fh["configs"].values(), *fh["state"].values()]:
+            del grp.attrs["sha256"]
     run = sim.load_run(old)
-    assert len(run) == 3 and run.spec == TINY
+    assert len(run) == 3 and run.spec == TINY and run.verified is False
     sim.run_chain(old, configs=5, resume=True, progress=False)
     got = sim.load_run(old)
     _same(got, full)
-    assert got.spec.sampling.configs == 5
+    assert got.spec.sampling.configs == 5 and got.verified is False  # still an old file
 
 
 def test_a_hand_made_run_has_no_spec(tmp_path):
