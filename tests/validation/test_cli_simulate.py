@@ -322,3 +322,130 @@ def test_ensemble_from_comma_lists(tmp_path, capsys):
     summary = json.loads((out / "ensemble_summary.json").read_text())
     assert [c["ok"] for c in summary["chains"]] == [True, True]
     assert sorted(p.name for p in out.glob("*.h5")) == ["n250_A0.3_seed1.h5", "n250_A0.3_seed2.h5"]
+
+
+# ---------------------------------------------------------------------------- bad inputs
+def _simulate(*args):
+    return main(["simulate", *args, "--no-progress"])
+
+
+def test_params_file_errors_are_named(tmp_path, capsys):
+    lst = tmp_path / "list.json"
+    lst.write_text("[1, 2]\n")
+    out = tmp_path / "r.h5"
+    base = ["--n", "250", "--amplitude", "0.3", "--configs", "1", "--seed", "1", "--out", str(out)]
+    assert _simulate(*base, "--params-file", str(lst)) == 2
+    err = capsys.readouterr().err
+    assert f"--params-file {lst}" in err and "expected a JSON object" in err and "list" in err
+    bad = tmp_path / "bad.json"
+    bad.write_text('{\n  "mc_sweeps": 300,\n  "mc_delta" 0.1\n}\n')
+    assert _simulate(*base, "--params-file", str(bad)) == 2
+    err = capsys.readouterr().err
+    assert f"--params-file {bad}: invalid JSON at line 3" in err
+    unknown = tmp_path / "unknown.json"
+    unknown.write_text('{"colour": 3}')
+    assert _simulate(*base, "--params-file", str(unknown)) == 2
+    assert "colour" in capsys.readouterr().err
+    assert _simulate(*base, "--params-file", str(tmp_path / "none.json")) == 2
+    assert "none.json: no such file" in capsys.readouterr().err
+    assert "Traceback" not in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_calibrate_target_is_checked_before_the_calibration(tmp_path, capsys):
+    out = tmp_path / "cal"
+    rc = main(
+        ["calibrate", "--n", "250", "--lx", "5", "--ly", "5", "--amplitudes", "0.1,0.5"]
+        + ["--cycles", "80", "--out", str(out), "--target", "0.9", "--no-progress"]
+    )
+    assert rc == 2
+    captured = capsys.readouterr()
+    assert "phi (target volume fraction) = 0.9" in captured.err
+    assert captured.out == "" and not out.exists()  # nothing measured, nothing written
+
+
+def test_resume_of_a_missing_file_says_so(tmp_path, capsys):
+    out = tmp_path / "missing.h5"
+    assert _simulate("--out", str(out), "--resume") == 2
+    assert f"--out {out}: no such run file to resume" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("out", "word"),
+    [
+        ("/proc/x.h5", "cannot write in directory /proc"),
+        ("{tmp}/no/such/r.h5", "does not exist"),
+        ("{tmp}/afile/r.h5", "is not a directory"),
+        ("{tmp}/adir", "must end in .h5"),
+    ],
+)
+def test_outputs_are_checked_before_any_work(tmp_path, capsys, out, word):
+    """A --phi run with no calibration table would measure one first (minutes): the
+    output is refused before that, and nothing is left behind."""
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "adir").mkdir()
+    before = sorted(p.name for p in tmp_path.iterdir())
+    out = out.format(tmp=tmp_path)
+    rc = _simulate(*TINY[:6], "--phi", "0.56", "--configs", "1", "--seed", "1", "--out", out)
+    err = capsys.readouterr().err
+    assert rc == 2 and word in err and "measuring" not in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+@pytest.mark.parametrize(
+    ("out", "word"),
+    [
+        ("/proc/ens", "cannot write in /proc"),
+        ("{tmp}/no/such/ens", "does not exist"),
+        ("{tmp}/afile", "is not a directory"),
+    ],
+)
+def test_ensemble_and_calibration_folders_are_checked_first(tmp_path, capsys, out, word):
+    (tmp_path / "afile").write_text("x")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    out = out.format(tmp=tmp_path)
+    rc = _simulate(*TINY[:6], "--phi", "0.56,0.58", "--configs", "1", "--seed", "1", "--out", out)
+    assert rc == 2 and word in capsys.readouterr().err
+    rc = main(["calibrate", "--n", "250", "--amplitudes", "0.1", "--out", out, "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 2 and word in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+@needs_sim
+def test_force_and_resume_refuse_a_file_another_process_writes(tmp_path, capsys):
+    """A running chain holds its run file's lock: --force does not move the file from
+    under it, --resume does not write it twice; once the writer is gone (killed), the
+    lock is free and --resume continues the file."""
+    out = tmp_path / "r.h5"
+    args = [*TINY, "--configs", "1000", "--seed", "2", "--out", str(out)]
+    proc = subprocess.Popen(
+        _cli(*args),
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        seen = ""
+        deadline = time.monotonic() + 60
+        while "stored configuration 0 " not in seen and time.monotonic() < deadline:
+            line = proc.stderr.readline()
+            if not line and proc.poll() is not None:
+                break
+            seen += line
+        assert proc.poll() is None, seen[-2000:]
+        assert _simulate(*args, "--force") == 2
+        err = capsys.readouterr().err
+        assert "in use by another process" in err and f"pid {proc.pid}" in err
+        assert _simulate("--out", str(out), "--resume") == 2
+        assert "in use by another process" in capsys.readouterr().err
+        assert [p.name for p in tmp_path.iterdir() if p.suffix == ".h5"] == ["r.h5"]
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        proc.stderr.close()
+    n = len(sim.load_run(out))
+    assert _simulate("--out", str(out), "--resume", "--configs", str(n + 1)) == 0
+    assert len(sim.load_run(out)) == n + 1
