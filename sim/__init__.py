@@ -25,9 +25,11 @@ from . import chains as chains
 from . import engine as engine
 from . import io as io
 from . import observables as observables
+from .engine.cells import SystemSizeError as SystemSizeError
 from .engine.deposit import deposit as deposit
 from .engine.deposit import random_base as random_base
 from .engine.invariants import CheckReport as CheckReport
+from .engine.invariants import OverlapError as OverlapError
 from .engine.invariants import PackingInvariantError as PackingInvariantError
 from .engine.invariants import check_packing as check_packing
 from .engine.restructure import CycleInfo as CycleInfo

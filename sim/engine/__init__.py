@@ -7,11 +7,14 @@ restructuring cycle of dilation, Monte Carlo compression and drop and roll
 returns satisfies (`invariants`). It knows nothing of chains, files or bridges.
 """
 
+from .cells import SystemSizeError as SystemSizeError
 from .deposit import deposit as deposit
 from .deposit import random_base as random_base
 from .invariants import CheckReport as CheckReport
+from .invariants import OverlapError as OverlapError
 from .invariants import PackingInvariantError as PackingInvariantError
 from .invariants import check_packing as check_packing
+from .restructure import MAX_AMPLITUDE as MAX_AMPLITUDE
 from .restructure import CycleInfo as CycleInfo
 from .restructure import RestructureParams as RestructureParams
 from .restructure import restructure as restructure

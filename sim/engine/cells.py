@@ -1,25 +1,50 @@
-"""Cell lists for the simulator: periodic in x and y, open (clamped) in z.
+"""Cell lists and periodic geometry for the simulator: periodic in x and y, open
+(clamped) in z.
 
-The grid is described by two small arrays so it can be passed to numba kernels:
+A grid travels as one `CellList` (a namedtuple of arrays, which numba kernels take as a
+single argument):
 
 - ``gi = [nx, ny, nz]`` (int64),
 - ``gf = [lx, ly, z0, wx, wy, wz]`` (float64): box lengths, the bottom of the grid and
-  the cell sides (``wx = lx / nx`` ...).
+  the cell sides (``wx = lx / nx`` ...),
+- ``head[c]``, ``nxt[i]``, ``prv[i]``, ``cell[i]``: doubly linked lists of the spheres
+  in each cell, so a sphere moves between cells in O(1) and there is no capacity limit.
 
-Cells hold doubly linked lists (``head[c]``, ``nxt[i]``, ``prv[i]``, ``cell[i]``), so a
-sphere moves between cells in O(1) and there is no capacity limit. The z index is
-clamped to ``[0, nz - 1]``: a clamped cell simply holds a superset of its spheres, so a
-27-cell neighbour scan stays exact (only slower) for spheres above or below the grid.
-The neighbour scan is exact for any distance up to ``min(wx, wy, wz)``; it requires
-``nx, ny >= 3`` so that no cell is visited twice.
+The z index is clamped to ``[0, nz - 1]``: a clamped cell simply holds a superset of its
+spheres, so a 27-cell neighbour scan stays exact (only slower) for spheres above or below
+the grid. The neighbour scan (`neighbour_cells`, used by `gather` and `overlaps_any`) is
+exact for any distance up to ``min(wx, wy, wz)``; it requires ``nx, ny >= 3`` so that no
+cell is visited twice.
+
+Periodic geometry has one form each: `wrap_coord` maps a coordinate into ``[0, L)``,
+`min_image` folds a coordinate difference to its minimum image.
 """
 
 from __future__ import annotations
 
 import math
+import os
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+#: Estimated bytes per grid cell (the ``head`` entry) and per sphere (positions, the
+#: linked lists and the per-sphere work arrays of the kernels), used to refuse systems
+#: whose cell lists would not fit in memory before allocating them.
+BYTES_PER_CELL = 8
+BYTES_PER_SPHERE = 512
+
+
+class CellList(NamedTuple):
+    """A cell grid and its linked lists (see the module docstring)."""
+
+    gi: np.ndarray
+    gf: np.ndarray
+    head: np.ndarray
+    nxt: np.ndarray
+    prv: np.ndarray
+    cell: np.ndarray
 
 
 def make_grid(lx: float, ly: float, zmin: float, zmax: float, cell: float):
@@ -38,6 +63,35 @@ def make_grid(lx: float, ly: float, zmin: float, zmax: float, cell: float):
     gi = np.array([nx, ny, nz], dtype=np.int64)
     gf = np.array([lx, ly, zmin, lx / nx, ly / ny, cell], dtype=np.float64)
     return gi, gf
+
+
+def grid_cells(lx: float, ly: float, zmin: float, zmax: float, cell: float) -> int:
+    """Number of cells `make_grid` would allocate (for memory estimates)."""
+    nx = max(int(math.floor(lx / cell)), 1)
+    ny = max(int(math.floor(ly / cell)), 1)
+    nz = max(3, int(math.floor((zmax - zmin) / cell)) + 1)
+    return nx * ny * nz
+
+
+@njit(cache=True, inline="always")
+def wrap_coord(x, length):
+    """``x`` mapped into ``[0, length)`` (periodic coordinate)."""
+    if x < 0.0 or x >= length:
+        x -= length * math.floor(x / length)
+        if x >= length:
+            x = 0.0
+    return x
+
+
+@njit(cache=True, inline="always")
+def min_image(d, half, length):
+    """Minimum image of a periodic coordinate difference ``d`` (``|d| < 1.5 length``,
+    ``half = length / 2``)."""
+    if d > half:
+        return d - length
+    if d < -half:
+        return d + length
+    return d
 
 
 @njit(cache=True)
@@ -62,104 +116,80 @@ def cell_index(x, y, z, gi, gf):
 
 
 @njit(cache=True)
-def cell_insert(i, c, head, nxt, prv, cell):
-    h = head[c]
-    nxt[i] = h
-    prv[i] = -1
+def cell_insert(i, c, cl):
+    h = cl.head[c]
+    cl.nxt[i] = h
+    cl.prv[i] = -1
     if h >= 0:
-        prv[h] = i
-    head[c] = i
-    cell[i] = c
+        cl.prv[h] = i
+    cl.head[c] = i
+    cl.cell[i] = c
 
 
 @njit(cache=True)
-def cell_remove(i, head, nxt, prv, cell):
-    c = cell[i]
-    p = prv[i]
-    q = nxt[i]
+def cell_remove(i, cl):
+    c = cl.cell[i]
+    p = cl.prv[i]
+    q = cl.nxt[i]
     if p >= 0:
-        nxt[p] = q
+        cl.nxt[p] = q
     else:
-        head[c] = q
+        cl.head[c] = q
     if q >= 0:
-        prv[q] = p
-    nxt[i] = -1
-    prv[i] = -1
-    cell[i] = -1
+        cl.prv[q] = p
+    cl.nxt[i] = -1
+    cl.prv[i] = -1
+    cl.cell[i] = -1
 
 
 @njit(cache=True)
 def build_cells(pos, present, gi, gf):
-    """Fill the linked lists with the spheres ``i`` where ``present[i]``."""
+    """A `CellList` on the grid ``(gi, gf)`` holding the spheres ``i`` where
+    ``present[i]``."""
     n = pos.shape[0]
-    head = -np.ones(gi[0] * gi[1] * gi[2], dtype=np.int64)
-    nxt = -np.ones(n, dtype=np.int64)
-    prv = -np.ones(n, dtype=np.int64)
-    cell = -np.ones(n, dtype=np.int64)
+    cl = CellList(
+        gi,
+        gf,
+        -np.ones(gi[0] * gi[1] * gi[2], dtype=np.int64),
+        -np.ones(n, dtype=np.int64),
+        -np.ones(n, dtype=np.int64),
+        -np.ones(n, dtype=np.int64),
+    )
     for i in range(n):
         if present[i]:
             c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], gi, gf)
-            cell_insert(i, c, head, nxt, prv, cell)
-    return head, nxt, prv, cell
+            cell_insert(i, c, cl)
+    return cl
 
 
 @njit(cache=True)
-def cell_update(i, pos, gi, gf, head, nxt, prv, cell):
+def cell_update(i, pos, cl):
     """Move sphere i to the cell of its (wrapped) position if that changed."""
-    c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], gi, gf)
-    if c != cell[i]:
-        cell_remove(i, head, nxt, prv, cell)
-        cell_insert(i, c, head, nxt, prv, cell)
+    c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], cl.gi, cl.gf)
+    if c != cl.cell[i]:
+        cell_remove(i, cl)
+        cell_insert(i, c, cl)
 
 
 @njit(cache=True)
 def wrap(pos, i, gf):
-    lx = gf[0]
-    ly = gf[1]
-    x = pos[i, 0]
-    y = pos[i, 1]
-    if x < 0.0 or x >= lx:
-        x -= lx * math.floor(x / lx)
-        if x >= lx:
-            x = 0.0
-    if y < 0.0 or y >= ly:
-        y -= ly * math.floor(y / ly)
-        if y >= ly:
-            y = 0.0
-    pos[i, 0] = x
-    pos[i, 1] = y
+    """Sphere i's x and y mapped into the periodic cell ``[0, lx) x [0, ly)``."""
+    pos[i, 0] = wrap_coord(pos[i, 0], gf[0])
+    pos[i, 1] = wrap_coord(pos[i, 1], gf[1])
 
 
 @njit(cache=True, inline="always")
-def fold(d, half, length):
-    """Minimum image of a periodic coordinate difference ``d`` (``|d| < 1.5 length``)."""
-    if d > half:
-        return d - length
-    if d < -half:
-        return d + length
-    return d
-
-
-@njit(cache=True)
-def gather(i, x0, x1, x2, pos, gi, gf, head, nxt, rmax, ids, dvec):
-    """Neighbours j != i with centre within ``rmax`` of the point ``(x0, x1, x2)``.
-
-    Writes ids and the minimum-image displacements ``x - x_j`` into ``ids``/``dvec``;
-    returns the count (at most ``ids.shape[0]``, extra neighbours are dropped and the
-    count returned is then ``-1``, which callers treat as an error).
-    """
+def neighbour_cells(x0, x1, x2, gi, gf, out):
+    """The (up to) 27 cells around the point, periodic in x and y, clipped in z: writes
+    their indices into ``out[:27]`` in scan order (-x before +x, then -y before +y, then
+    -z before +z) and returns how many. Every sphere within ``min(wx, wy, wz)`` of the
+    point lies in one of them."""
     nx, ny, nz = gi[0], gi[1], gi[2]
-    lx = gf[0]
-    ly = gf[1]
-    hx = 0.5 * lx
-    hy = 0.5 * ly
     c = cell_index(x0, x1, x2, gi, gf)
     iz0 = c % nz
     iy0 = (c // nz) % ny
     ix0 = c // (nz * ny)
-    r2 = rmax * rmax
-    cnt = 0
-    cap = ids.shape[0]
+    k = 0
     for ddx in range(-1, 2):
         ix = ix0 + ddx
         if ix < 0:
@@ -176,60 +206,139 @@ def gather(i, x0, x1, x2, pos, gi, gf, head, nxt, rmax, ids, dvec):
                 iz = iz0 + ddz
                 if iz < 0 or iz >= nz:
                     continue
-                j = head[(ix * ny + iy) * nz + iz]
-                while j >= 0:
-                    if j != i:
-                        dx = fold(x0 - pos[j, 0], hx, lx)
-                        dy = fold(x1 - pos[j, 1], hy, ly)
-                        dz = x2 - pos[j, 2]
-                        d2 = dx * dx + dy * dy + dz * dz
-                        if d2 <= r2:
-                            if cnt >= cap:
-                                return -1
-                            ids[cnt] = j
-                            dvec[cnt, 0] = dx
-                            dvec[cnt, 1] = dy
-                            dvec[cnt, 2] = dz
-                            cnt += 1
-                    j = nxt[j]
+                out[k] = (ix * ny + iy) * nz + iz
+                k += 1
+    return k
+
+
+@njit(cache=True)
+def gather(i, x0, x1, x2, pos, cl, rmax, ids, dvec, cells):
+    """Neighbours j != i with centre within ``rmax`` of the point ``(x0, x1, x2)``.
+
+    ``cells`` is a scratch array of 27 int64 (`neighbour_cells`). Writes ids and the
+    minimum-image displacements ``x - x_j`` into ``ids``/``dvec``; returns the count
+    (at most ``ids.shape[0]``; if more neighbours exist the count returned is ``-1``,
+    which callers treat as an error).
+    """
+    lx = cl.gf[0]
+    ly = cl.gf[1]
+    hx = 0.5 * lx
+    hy = 0.5 * ly
+    nc = neighbour_cells(x0, x1, x2, cl.gi, cl.gf, cells)
+    r2 = rmax * rmax
+    cnt = 0
+    cap = ids.shape[0]
+    for k in range(nc):
+        j = cl.head[cells[k]]
+        while j >= 0:
+            if j != i:
+                dx = min_image(x0 - pos[j, 0], hx, lx)
+                dy = min_image(x1 - pos[j, 1], hy, ly)
+                dz = x2 - pos[j, 2]
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 <= r2:
+                    if cnt >= cap:
+                        return -1
+                    ids[cnt] = j
+                    dvec[cnt, 0] = dx
+                    dvec[cnt, 1] = dy
+                    dvec[cnt, 2] = dz
+                    cnt += 1
+            j = cl.nxt[j]
     return cnt
 
 
 @njit(cache=True)
-def overlaps_any(i, x0, x1, x2, pos, gi, gf, head, nxt, sigma2):
-    """True if a sphere j != i has centre closer than ``sqrt(sigma2)`` to the point."""
-    nx, ny, nz = gi[0], gi[1], gi[2]
-    lx = gf[0]
-    ly = gf[1]
+def overlaps_any(i, x0, x1, x2, pos, cl, sigma2, cells):
+    """True if a sphere j != i has centre closer than ``sqrt(sigma2)`` to the point
+    (``cells``: scratch array of 27 int64)."""
+    lx = cl.gf[0]
+    ly = cl.gf[1]
     hx = 0.5 * lx
     hy = 0.5 * ly
-    c = cell_index(x0, x1, x2, gi, gf)
-    iz0 = c % nz
-    iy0 = (c // nz) % ny
-    ix0 = c // (nz * ny)
-    for ddx in range(-1, 2):
-        ix = ix0 + ddx
-        if ix < 0:
-            ix += nx
-        elif ix >= nx:
-            ix -= nx
-        for ddy in range(-1, 2):
-            iy = iy0 + ddy
-            if iy < 0:
-                iy += ny
-            elif iy >= ny:
-                iy -= ny
-            for ddz in range(-1, 2):
-                iz = iz0 + ddz
-                if iz < 0 or iz >= nz:
-                    continue
-                j = head[(ix * ny + iy) * nz + iz]
-                while j >= 0:
-                    if j != i:
-                        dx = fold(x0 - pos[j, 0], hx, lx)
-                        dy = fold(x1 - pos[j, 1], hy, ly)
-                        dz = x2 - pos[j, 2]
-                        if dx * dx + dy * dy + dz * dz < sigma2:
-                            return True
-                    j = nxt[j]
+    nc = neighbour_cells(x0, x1, x2, cl.gi, cl.gf, cells)
+    for k in range(nc):
+        j = cl.head[cells[k]]
+        while j >= 0:
+            if j != i:
+                dx = min_image(x0 - pos[j, 0], hx, lx)
+                dy = min_image(x1 - pos[j, 1], hy, ly)
+                dz = x2 - pos[j, 2]
+                if dx * dx + dy * dy + dz * dz < sigma2:
+                    return True
+            j = cl.nxt[j]
     return False
+
+
+@njit(cache=True)
+def worst_overlap(pos, cl, sigma2, cells):
+    """The pair ``(i, j)``, ``i < j``, with the smallest squared centre distance below
+    ``sigma2`` (``(-1, -1, sigma2)`` if none), and that squared distance; also returns the
+    number of such pairs. Each pair is found once (from its lower id)."""
+    lx = cl.gf[0]
+    ly = cl.gf[1]
+    hx = 0.5 * lx
+    hy = 0.5 * ly
+    bi = -1
+    bj = -1
+    best = sigma2
+    count = 0
+    for i in range(pos.shape[0]):
+        if cl.cell[i] < 0:
+            continue
+        x0 = pos[i, 0]
+        x1 = pos[i, 1]
+        x2 = pos[i, 2]
+        nc = neighbour_cells(x0, x1, x2, cl.gi, cl.gf, cells)
+        for k in range(nc):
+            j = cl.head[cells[k]]
+            while j >= 0:
+                if j > i:
+                    dx = min_image(x0 - pos[j, 0], hx, lx)
+                    dy = min_image(x1 - pos[j, 1], hy, ly)
+                    dz = x2 - pos[j, 2]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 < sigma2:
+                        count += 1
+                        if d2 < best or bi < 0:
+                            best = d2
+                            bi = i
+                            bj = j
+                j = cl.nxt[j]
+    return bi, bj, best, count
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new allocation (``MemAvailable`` of
+    /proc/meminfo, else the physical memory)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 2**62
+
+
+class SystemSizeError(ValueError):
+    """A system too large for the memory of this machine (refused before allocating)."""
+
+
+def check_memory(n: int, n_cells: int, where: str) -> int:
+    """Refuse (`SystemSizeError`) a system of ``n`` spheres on ``n_cells`` grid cells
+    whose estimated memory, ``BYTES_PER_SPHERE n + BYTES_PER_CELL n_cells``, exceeds
+    half of the memory available now; returns the estimate in bytes."""
+    need = BYTES_PER_SPHERE * int(n) + BYTES_PER_CELL * int(n_cells)
+    avail = available_memory()
+    if need > avail // 2:
+        raise SystemSizeError(
+            f"{where}: {n} spheres on {n_cells} cells need about {need / 1e9:.3g} GB "
+            f"({BYTES_PER_SPHERE} B per sphere for positions, cell lists and work arrays, "
+            f"{BYTES_PER_CELL} B per cell), more than half of the {avail / 1e9:.3g} GB "
+            "of memory available: use fewer spheres or a wider cell"
+        )
+    return need

@@ -30,7 +30,7 @@ from numba import njit
 
 from ..packing import NO_SUPPORT, Packing
 from . import drop_and_roll as dr
-from .cells import build_cells, make_grid
+from .cells import build_cells, check_memory, grid_cells, make_grid, min_image
 from .invariants import check_packing
 from .restructure import _STABILITY, _fit_step, _seeds
 
@@ -41,6 +41,8 @@ __all__ = ["deposit", "random_base"]
 def _rsa(lx, ly, target, max_fail, seed):
     np.random.seed(seed)
     xy = np.empty((target, 2))
+    hx = 0.5 * lx
+    hy = 0.5 * ly
     n = 0
     fails = 0
     while n < target and fails < max_fail:
@@ -48,10 +50,8 @@ def _rsa(lx, ly, target, max_fail, seed):
         y = ly * np.random.random()
         ok = True
         for k in range(n):
-            dx = x - xy[k, 0]
-            dy = y - xy[k, 1]
-            dx -= lx * np.rint(dx / lx)
-            dy -= ly * np.rint(dy / ly)
+            dx = min_image(x - xy[k, 0], hx, lx)
+            dy = min_image(y - xy[k, 1], hy, ly)
             if dx * dx + dy * dy < 1.0:
                 ok = False
                 break
@@ -125,6 +125,16 @@ def deposit(
         raise ValueError(f"deposit: contact_tol must be in [0, 1e-3], got {contact_tol}")
     lx = float(lx)
     ly = float(ly)
+    step = _fit_step(step, lx, ly, contact_tol, "deposit")
+    height = 0.5 + n / (lx * ly * 0.5 / (math.pi / 6.0))
+    grid_top = 1.3 * height + 3.0
+    # refuse what cannot fit in memory before allocating anything (base at most RSA jamming)
+    n_base_max = int(0.547 * lx * ly / (math.pi / 4.0)) + 1 if isinstance(base, str) else 0
+    check_memory(
+        int(n) + n_base_max,
+        grid_cells(lx, ly, 0.0, grid_top, 1.0 + step + contact_tol + 1e-9),
+        "deposit",
+    )
     s_base, s_xy, s_eng = _seeds(seed, 3)
     if isinstance(base, str):
         if base == "random":
@@ -154,10 +164,8 @@ def deposit(
     stable = np.array(is_base)
     sup = np.full((ntot, 3), NO_SUPPORT, dtype=np.int64)
     present = np.array(is_base)
-    height = 0.5 + n / (lx * ly * 0.5 / (math.pi / 6.0))
-    step = _fit_step(step, lx, ly, contact_tol, "deposit")
-    gi, gf = make_grid(lx, ly, 0.0, 1.3 * height + 3.0, 1.0 + step + contact_tol + 1e-9)
-    head, nxt, prv, cell = build_cells(pos, present, gi, gf)
+    gi, gf = make_grid(lx, ly, 0.0, grid_top, 1.0 + step + contact_tol + 1e-9)
+    cl = build_cells(pos, present, gi, gf)
     rng = np.random.default_rng(s_xy)
     xy = rng.random((int(n), 2)) * np.array([lx, ly])
     counters = np.zeros(dr.N_COUNTERS, dtype=np.int64)
@@ -167,12 +175,7 @@ def deposit(
         stable,
         sup,
         present,
-        gi,
-        gf,
-        head,
-        nxt,
-        prv,
-        cell,
+        cl,
         xy,
         nb,
         step,
@@ -182,8 +185,8 @@ def deposit(
         s_eng,
         counters,
     )
-    if counters[5]:
-        raise RuntimeError(f"deposit: neighbour buffer overflow ({counters[5]} times)")
+    if counters[dr.C_OVERFLOW]:
+        raise RuntimeError(f"deposit: neighbour buffer overflow ({counters[dr.C_OVERFLOW]} times)")
     out = Packing(
         points=pos,
         box=[lx, ly, float(pos[:, 2].max()) + 0.5 if ntot else 1.0, 0, 0, 0],

@@ -29,15 +29,20 @@ support. A guard checks every move for new overlaps beyond ``1e-10`` and, if one
 (round-off near tangencies), bisects the move back to the last overlap-free point
 (counted).
 
-Counters (``counters`` array): 0 guard bisections, 1 nudges, 2 stalled turns
-(zero-length moves, each followed by a nudge), 3 spheres stabilised by the triangle rule
-but not by force balance, 4 stable spheres whose recorded triplet failed the final check
-(made unstable), 5 neighbour buffer overflows, 6 turns taken.
+Counters (``counters`` array, indexed by the ``C_*`` constants): ``C_GUARD`` guard
+bisections, ``C_NUDGE`` nudges, ``C_STALLED`` stalled turns (zero-length moves, each
+followed by a nudge), ``C_TRIANGLE_ONLY`` spheres stabilised by the triangle rule but not
+by force balance, ``C_FINAL_INVALID`` stable spheres whose recorded triplet failed the
+final check (made unstable), ``C_OVERFLOW`` neighbour buffer overflows, ``C_TURNS``
+turns taken.
+
+The per-turn scratch arrays, the counters and the roll history travel together as one
+`TurnWorkspace` (`make_workspace`).
 """
 
 # numba's on-disk cache (cache=True) is keyed on this file only: after changing a kernel
 # of sim.engine.geometry or sim.engine.cells that these call, change this file too (or delete
-# sim/__pycache__), or the cached kernels keep the old code.
+# sim/engine/__pycache__), or the cached kernels keep the old code.
 # numba kernels draw from numba's own generator (legacy np.random API inside @njit), seeded
 # explicitly from a numpy SeedSequence per stage:
 # ruff: noqa: NPY002
@@ -45,11 +50,12 @@ but not by force balance, 4 stable spheres whose recorded triplet failed the fin
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from .cells import cell_index, cell_insert, cell_update, gather, wrap
+from .cells import cell_index, cell_insert, cell_update, gather, min_image, wrap
 from .geometry import (
     FLOOR_ID,
     arc_entering_root,
@@ -63,7 +69,16 @@ MAX_CONTACTS = 8
 NB_CAP = 256
 LAM_MIN = 1e-12
 NUDGE = 1e-7
-N_COUNTERS = 8
+
+# engine counters (indices into the counters array)
+C_GUARD = 0
+C_NUDGE = 1
+C_STALLED = 2
+C_TRIANGLE_ONLY = 3
+C_FINAL_INVALID = 4
+C_OVERFLOW = 5
+C_TURNS = 6
+N_COUNTERS = 7
 
 CRIT_CONE = 0
 CRIT_TRIANGLE = 1
@@ -76,8 +91,55 @@ ST_STALLED = 4
 ST_ERROR = -1
 
 
+class TurnWorkspace(NamedTuple):
+    """Scratch arrays of a sphere's turn plus the state that outlives it.
+
+    - `ids`, `dvec`: neighbour ids and minimum-image displacements ``x_i - x_j``
+      (capacity ``NB_CAP``); `cells`: the 27 scanned cells.
+    - `cidx`, `cnrm`: the contacts (index into `ids`, -1 for the floor) and their unit
+      normals (capacity ``MAX_CONTACTS``).
+    - `sidx`, `slam`, `vel`: the support chosen by `cone_select`, its forces, the velocity.
+    - `sup_out`: the supporting ids written on stabilisation.
+    - `counters`: the ``C_*`` engine counters (int64, ``N_COUNTERS``).
+    - `last_hit`, `last_pair`: per sphere, the sphere that stopped its last roll on two
+      and that rolling pair (-1 when the last move ended otherwise).
+    """
+
+    ids: np.ndarray
+    dvec: np.ndarray
+    cells: np.ndarray
+    cidx: np.ndarray
+    cnrm: np.ndarray
+    sidx: np.ndarray
+    slam: np.ndarray
+    vel: np.ndarray
+    sup_out: np.ndarray
+    counters: np.ndarray
+    last_hit: np.ndarray
+    last_pair: np.ndarray
+
+
 @njit(cache=True)
-def _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb):
+def make_workspace(n, counters):
+    """A `TurnWorkspace` for ``n`` spheres accumulating into ``counters``."""
+    return TurnWorkspace(
+        np.empty(NB_CAP, dtype=np.int64),
+        np.empty((NB_CAP, 3)),
+        np.empty(27, dtype=np.int64),
+        np.empty(MAX_CONTACTS, dtype=np.int64),
+        np.empty((MAX_CONTACTS, 3)),
+        np.empty(3, dtype=np.int64),
+        np.empty(3),
+        np.empty(3),
+        np.empty(3, dtype=np.int64),
+        counters,
+        -np.ones(n, dtype=np.int64),
+        -np.ones((n, 2), dtype=np.int64),
+    )
+
+
+@njit(cache=True)
+def _nudge(i, pos, cl, dvec, nb):
     phi = 2.0 * math.pi * np.random.random()
     ddx = NUDGE * math.cos(phi)
     ddy = NUDGE * math.sin(phi)
@@ -93,8 +155,8 @@ def _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb):
             return False
     pos[i, 0] += ddx
     pos[i, 1] += ddy
-    wrap(pos, i, gf)
-    cell_update(i, pos, gi, gf, head, nxt, prv, cell)
+    wrap(pos, i, cl.gf)
+    cell_update(i, pos, cl)
     return True
 
 
@@ -118,46 +180,33 @@ def _min_excess(dvec, nb, cx, cy, cz, z0, dlt):
 
 
 @njit(cache=True)
-def sphere_turn(
-    i,
-    pos,
-    gi,
-    gf,
-    head,
-    nxt,
-    prv,
-    cell,
-    step,
-    ctol,
-    crit,
-    ids,
-    dvec,
-    cidx,
-    cnrm,
-    sidx,
-    slam,
-    vel,
-    sup_out,
-    counters,
-    last_hit,
-    last_pair,
-):
+def sphere_turn(i, pos, cl, step, ctol, crit, ws):
     """One turn of sphere ``i`` (see the module docstring). Returns a status code
     (``ST_*``); on stability writes the supporting ids (or ``FLOOR_ID``) in ``sup_out``.
 
     ``last_hit[i]`` is the sphere that ``i``'s previous move, a roll on the two spheres
     ``last_pair[i]``, stopped at (first contact), ``-1`` if that move ended otherwise;
-    the triangle rule tests the triplet made of those three."""
-    counters[6] += 1
+    the triangle rule tests the triplet made of those three (both in the workspace
+    ``ws``, a `TurnWorkspace`)."""
+    ids = ws.ids
+    dvec = ws.dvec
+    cidx = ws.cidx
+    cnrm = ws.cnrm
+    sidx = ws.sidx
+    sup_out = ws.sup_out
+    counters = ws.counters
+    last_hit = ws.last_hit
+    last_pair = ws.last_pair
+    counters[C_TURNS] += 1
     hit = last_hit[i]
     last_hit[i] = -1
     x0 = pos[i, 0]
     x1 = pos[i, 1]
     x2 = pos[i, 2]
     rmax = 1.0 + step + ctol + 1e-9
-    nb = gather(i, x0, x1, x2, pos, gi, gf, head, nxt, rmax, ids, dvec)
+    nb = gather(i, x0, x1, x2, pos, cl, rmax, ids, dvec, ws.cells)
     if nb < 0:
-        counters[5] += 1
+        counters[C_OVERFLOW] += 1
         return ST_ERROR
     m = 0
     for a in range(nb):
@@ -175,7 +224,7 @@ def sphere_turn(
         cnrm[m, 1] = 0.0
         cnrm[m, 2] = 1.0
         m += 1
-    size, val = cone_select(cnrm, m, LAM_MIN, sidx, slam, vel)
+    size, val = cone_select(cnrm, m, LAM_MIN, sidx, ws.slam, ws.vel)
     if size == 3 and m > 3 and hit >= 0:
         # several contacts hold the weight: keep the history triplet (the rolling pair
         # and the sphere that stopped the roll) when it is force-balanced
@@ -243,11 +292,11 @@ def sphere_turn(
                 sup_out[0] = ids[ia]
                 sup_out[1] = ids[ib]
                 sup_out[2] = ids[ic]
-                counters[3] += 1
+                counters[C_TRIANGLE_ONLY] += 1
                 return ST_STABLE_TRIANGLE
     if val <= 1e-20:
-        counters[1] += 1
-        _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+        counters[C_NUDGE] += 1
+        _nudge(i, pos, cl, dvec, nb)
         return ST_NUDGED
 
     # ---- the path: fall (size 0) or an arc x0 + C + P cos + Q sin (size 1, 2)
@@ -275,7 +324,7 @@ def sphere_turn(
                 hit_a = a
         # guard
         if _min_excess(dvec, nb, 0.0, 0.0, -t_end, x2, 1e-10) < 0.0:
-            counters[0] += 1
+            counters[C_GUARD] += 1
             lo = 0.0
             hi = t_end
             for _ in range(60):
@@ -287,11 +336,11 @@ def sphere_turn(
             t_end = lo
             hit_a = -1
         if t_end < 1e-14:
-            counters[2] += 1
-            _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+            counters[C_STALLED] += 1
+            _nudge(i, pos, cl, dvec, nb)
             return ST_STALLED
         pos[i, 2] = x2 - t_end
-        cell_update(i, pos, gi, gf, head, nxt, prv, cell)
+        cell_update(i, pos, cl)
         return ST_MOVED
 
     radius = 1.0
@@ -312,8 +361,8 @@ def sphere_turn(
         c_z = -dvec[s0, 2] + adot * uz
         rho = math.sqrt(c_x * c_x + c_y * c_y + c_z * c_z)
         if rho < 1e-12:
-            counters[1] += 1
-            _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+            counters[C_NUDGE] += 1
+            _nudge(i, pos, cl, dvec, nb)
             return ST_NUDGED
         phx = -c_x / rho
         phy = -c_y / rho
@@ -326,8 +375,8 @@ def sphere_turn(
             qy = -qy
             qz = -qz
         if qz > -1e-15:
-            counters[1] += 1
-            _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+            counters[C_NUDGE] += 1
+            _nudge(i, pos, cl, dvec, nb)
             return ST_NUDGED
         p_x = rho * phx
         p_y = rho * phy
@@ -373,19 +422,19 @@ def sphere_turn(
         n0z = djz / rr
         cl2 = 1.0 - n0z * n0z
         if cl2 < 1e-24:
-            counters[1] += 1
-            _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+            counters[C_NUDGE] += 1
+            _nudge(i, pos, cl, dvec, nb)
             return ST_NUDGED
-        cl = math.sqrt(cl2)
+        clen = math.sqrt(cl2)
         c_x = -djx
         c_y = -djy
         c_z = -djz
         p_x = djx
         p_y = djy
         p_z = djz
-        q_x = rr * n0z * n0x / cl
-        q_y = rr * n0z * n0y / cl
-        q_z = -rr * cl
+        q_x = rr * n0z * n0x / clen
+        q_y = rr * n0z * n0y / clen
+        q_z = -rr * clen
         radius = rr
         th_max = step / rr
         th_leave = math.asin(min(1.0, n0z))
@@ -418,7 +467,7 @@ def sphere_turn(
     my = c_y + p_y * ct + q_y * st
     mz = c_z + p_z * ct + q_z * st
     if _min_excess(dvec, nb, mx, my, mz, x2, 1e-10) < 0.0:
-        counters[0] += 1
+        counters[C_GUARD] += 1
         lo = 0.0
         hi = th_end
         for _ in range(60):
@@ -446,8 +495,8 @@ def sphere_turn(
         my = c_y + p_y * ct + q_y * st
         mz = c_z + p_z * ct + q_z * st
     if th_end * radius < 1e-14:
-        counters[2] += 1
-        _nudge(i, pos, gi, gf, head, nxt, prv, cell, ids, dvec, nb)
+        counters[C_STALLED] += 1
+        _nudge(i, pos, cl, dvec, nb)
         return ST_STALLED
     if hit_a >= 0 and size == 2:
         last_hit[i] = ids[hit_a]
@@ -456,8 +505,8 @@ def sphere_turn(
     pos[i, 0] = x0 + mx
     pos[i, 1] = x1 + my
     pos[i, 2] = x2 + mz
-    wrap(pos, i, gf)
-    cell_update(i, pos, gi, gf, head, nxt, prv, cell)
+    wrap(pos, i, cl.gf)
+    cell_update(i, pos, cl)
     return ST_MOVED
 
 
@@ -471,15 +520,15 @@ def triplet_valid(i, sup, pos, gf, ctol, crit, eps):
         return pos[i, 2] - 0.5 <= ctol
     lx = gf[0]
     ly = gf[1]
+    hx = 0.5 * lx
+    hy = 0.5 * ly
     nrm = np.empty((3, 3))
     for k in range(3):
         j = sup[k]
         if j < 0:
             return False
-        dx = pos[i, 0] - pos[j, 0]
-        dy = pos[i, 1] - pos[j, 1]
-        dx -= lx * np.rint(dx / lx)
-        dy -= ly * np.rint(dy / ly)
+        dx = min_image(pos[i, 0] - pos[j, 0], hx, lx)
+        dy = min_image(pos[i, 1] - pos[j, 1], hy, ly)
         dz = pos[i, 2] - pos[j, 2]
         dist = math.sqrt(dx * dx + dy * dy + dz * dz)
         if dist - 1.0 > ctol:
@@ -501,12 +550,7 @@ def collective_drop(
     is_base,
     stable,
     sup,
-    gi,
-    gf,
-    head,
-    nxt,
-    prv,
-    cell,
+    cl,
     step,
     ctol,
     crit,
@@ -524,18 +568,11 @@ def collective_drop(
     n = pos.shape[0]
     mcount = np.zeros(n, dtype=np.int64)
     seen = np.zeros((n, 3), dtype=np.int64)
-    ids = np.empty(NB_CAP, dtype=np.int64)
-    dvec = np.empty((NB_CAP, 3))
-    cidx = np.empty(MAX_CONTACTS, dtype=np.int64)
-    cnrm = np.empty((MAX_CONTACTS, 3))
-    sidx = np.empty(3, dtype=np.int64)
-    slam = np.empty(3)
-    vel = np.empty(3)
-    sup_out = np.empty(3, dtype=np.int64)
+    ws = make_workspace(n, counters)
+    sup_out = ws.sup_out
+    gf = cl.gf
     act = np.empty(n, dtype=np.int64)
     keys = np.empty(n)
-    last_hit = -np.ones(n, dtype=np.int64)
-    last_pair = -np.ones((n, 2), dtype=np.int64)
     rounds = 0
     for _r in range(max_rounds):
         na = 0
@@ -572,30 +609,7 @@ def collective_drop(
                 sup[i, 1] = -1
                 sup[i, 2] = -1
             for _t in range(turns_each):
-                st = sphere_turn(
-                    i,
-                    pos,
-                    gi,
-                    gf,
-                    head,
-                    nxt,
-                    prv,
-                    cell,
-                    step,
-                    ctol,
-                    crit,
-                    ids,
-                    dvec,
-                    cidx,
-                    cnrm,
-                    sidx,
-                    slam,
-                    vel,
-                    sup_out,
-                    counters,
-                    last_hit,
-                    last_pair,
-                )
+                st = sphere_turn(i, pos, cl, step, ctol, crit, ws)
                 if st == ST_STABLE or st == ST_STABLE_TRIANGLE:
                     stable[i] = True
                     for k in range(3):
@@ -618,7 +632,7 @@ def final_check(pos, is_base, stable, sup, gf, ctol, crit, counters):
         if is_base[i] or not stable[i]:
             continue
         if not triplet_valid(i, sup[i], pos, gf, ctol, crit, 1e-12):
-            counters[4] += 1
+            counters[C_FINAL_INVALID] += 1
             stable[i] = False
             sup[i, 0] = -1
             sup[i, 1] = -1
@@ -626,12 +640,18 @@ def final_check(pos, is_base, stable, sup, gf, ctol, crit, counters):
 
 
 @njit(cache=True)
-def _landing_height(x, y, pos, present, gi, gf, head, nxt):
+def _landing_height(x, y, pos, cl):
     """Height at which a sphere falling vertically at ``(x, y)`` first touches a present
     sphere (scans the whole 3 x 3 column of cells), or the floor (1/2)."""
+    gi = cl.gi
+    gf = cl.gf
+    head = cl.head
+    nxt = cl.nxt
     nx, ny, nz = gi[0], gi[1], gi[2]
     lx = gf[0]
     ly = gf[1]
+    hx = 0.5 * lx
+    hy = 0.5 * ly
     ix0 = min(int(x / gf[3]), nx - 1)
     iy0 = min(int(y / gf[4]), ny - 1)
     best = 0.5
@@ -642,10 +662,8 @@ def _landing_height(x, y, pos, present, gi, gf, head, nxt):
             for iz in range(nz):
                 j = head[(ix * ny + iy) * nz + iz]
                 while j >= 0:
-                    dx = x - pos[j, 0]
-                    dy = y - pos[j, 1]
-                    dx -= lx * np.rint(dx / lx)
-                    dy -= ly * np.rint(dy / ly)
+                    dx = min_image(x - pos[j, 0], hx, lx)
+                    dy = min_image(y - pos[j, 1], hy, ly)
                     h2 = dx * dx + dy * dy
                     if h2 < 1.0:
                         zc = pos[j, 2] + math.sqrt(1.0 - h2)
@@ -662,12 +680,7 @@ def sequential_deposit(
     stable,
     sup,
     present,
-    gi,
-    gf,
-    head,
-    nxt,
-    prv,
-    cell,
+    cl,
     xy,
     first,
     step,
@@ -684,52 +697,22 @@ def sequential_deposit(
     of spheres that did not stabilise."""
     np.random.seed(seed)
     n = pos.shape[0]
-    ids = np.empty(NB_CAP, dtype=np.int64)
-    dvec = np.empty((NB_CAP, 3))
-    cidx = np.empty(MAX_CONTACTS, dtype=np.int64)
-    cnrm = np.empty((MAX_CONTACTS, 3))
-    sidx = np.empty(3, dtype=np.int64)
-    slam = np.empty(3)
-    vel = np.empty(3)
-    sup_out = np.empty(3, dtype=np.int64)
-    last_hit = -np.ones(n, dtype=np.int64)
-    last_pair = -np.ones((n, 2), dtype=np.int64)
+    ws = make_workspace(n, counters)
+    sup_out = ws.sup_out
+    gf = cl.gf
     n_fail = 0
     for i in range(first, n):
         x = xy[i - first, 0]
         y = xy[i - first, 1]
         pos[i, 0] = x
         pos[i, 1] = y
-        pos[i, 2] = _landing_height(x, y, pos, present, gi, gf, head, nxt)
+        pos[i, 2] = _landing_height(x, y, pos, cl)
         present[i] = True
-        c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], gi, gf)
-        cell_insert(i, c, head, nxt, prv, cell)
+        c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], cl.gi, cl.gf)
+        cell_insert(i, c, cl)
         ok = False
         for _t in range(max_turns):
-            st = sphere_turn(
-                i,
-                pos,
-                gi,
-                gf,
-                head,
-                nxt,
-                prv,
-                cell,
-                step,
-                ctol,
-                crit,
-                ids,
-                dvec,
-                cidx,
-                cnrm,
-                sidx,
-                slam,
-                vel,
-                sup_out,
-                counters,
-                last_hit,
-                last_pair,
-            )
+            st = sphere_turn(i, pos, cl, step, ctol, crit, ws)
             if st == ST_STABLE or st == ST_STABLE_TRIANGLE:
                 ok = True
                 for k in range(3):

@@ -23,11 +23,16 @@ from scipy.spatial import cKDTree
 
 from ..packing import FLOOR, NO_SUPPORT, Packing
 
-__all__ = ["CheckReport", "PackingInvariantError", "check_packing"]
+__all__ = ["CheckReport", "OverlapError", "PackingInvariantError", "check_packing"]
 
 
 class PackingInvariantError(RuntimeError):
     """Raised by ``check=True`` runs when `check_packing` finds a violation."""
+
+
+class OverlapError(PackingInvariantError, ValueError):
+    """An input packing that is not a hard-sphere packing (overlapping spheres, or a
+    centre below the floor): the simulator refuses it before any work."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -38,10 +38,27 @@ from numba import njit
 
 from ..packing import NO_SUPPORT, Packing
 from . import drop_and_roll as dr
-from .cells import build_cells, cell_update, fold, gather, make_grid, overlaps_any
-from .invariants import check_packing
+from .cells import (
+    build_cells,
+    cell_update,
+    check_memory,
+    gather,
+    grid_cells,
+    make_grid,
+    min_image,
+    overlaps_any,
+    worst_overlap,
+    wrap_coord,
+)
+from .invariants import OverlapError, check_packing
 
-__all__ = ["RestructureParams", "CycleInfo", "restructure"]
+__all__ = ["RestructureParams", "CycleInfo", "restructure", "check_hard_spheres"]
+
+#: Largest shaking amplitude: A = 10 already dilates the packing elevenfold in height.
+MAX_AMPLITUDE = 10.0
+#: Overlap (in diameters) beyond which an input packing is refused (`check_packing`'s
+#: default tolerance: the simulator's own moves leave at most 1e-10).
+INPUT_OVERLAP_TOL = 1e-9
 
 _STABILITY = {"cone": dr.CRIT_CONE, "triangle": dr.CRIT_TRIANGLE}
 _DROP_ORDERS = ("collective", "one_at_a_time")
@@ -53,9 +70,11 @@ class RestructureParams:
 
     **Arguments:**
 
-    - `amplitude`: shaking amplitude A of the dilation ``z -> z_b + (1 + A)(z - z_b)``
-      (``>= 0``). The paper does not give its values; A mainly sets the steady-state
-      Phi (the feasibility study: A = 0.1 -> 0.575, 0.3 -> 0.55, 0.5 -> 0.54).
+    - `amplitude`: shaking amplitude A of the dilation ``z -> z_b + (1 + A)(z - z_b)``,
+      ``0 < A <= 10`` (A = 0 does not shake: no cycle could change the packing's
+      structure; A = 10 already dilates it elevenfold). This is the one validator of A
+      from the command line to the kernel. The paper does not give its values; A mainly
+      sets the steady-state Phi (the feasibility study: A = 0.1 -> 0.575, 0.3 -> 0.55, 0.5 -> 0.54).
     - `horizontal_amplitude`: half-width h of the uniform random horizontal
       displacement; ``None`` means ``h = A / 2`` (a choice: the paper only says the
       horizontal moves accompany the dilation).
@@ -116,7 +135,12 @@ class RestructureParams:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ValueError(f"RestructureParams.{name} must be an integer >= {lo}, got {v!r}")
 
-        num("amplitude", 0.0, False)
+        num("amplitude", 0.0, True)
+        if self.amplitude > MAX_AMPLITUDE:
+            raise ValueError(
+                f"RestructureParams.amplitude must be <= {MAX_AMPLITUDE} (A dilates the "
+                f"packing (1 + A)-fold in height), got {self.amplitude}"
+            )
         if self.horizontal_amplitude is not None:
             num("horizontal_amplitude", 0.0, False)
         integer("dilation_shrinks", 0)
@@ -211,26 +235,23 @@ class CycleInfo:
 
 
 @njit(cache=True)
-def _horizontal_moves(pos, order, gi, gf, head, nxt, prv, cell, h, shrinks, seed):
+def _horizontal_moves(pos, order, cl, h, shrinks, seed):
     np.random.seed(seed)
+    cells = np.empty(27, dtype=np.int64)
+    lx = cl.gf[0]
+    ly = cl.gf[1]
     acc = 0
     for o in range(order.shape[0]):
         i = order[o]
         dx = h * (2.0 * np.random.random() - 1.0)
         dy = h * (2.0 * np.random.random() - 1.0)
         for _k in range(shrinks + 1):
-            x = pos[i, 0] + dx
-            y = pos[i, 1] + dy
-            x -= gf[0] * math.floor(x / gf[0])
-            y -= gf[1] * math.floor(y / gf[1])
-            if x >= gf[0]:
-                x = 0.0
-            if y >= gf[1]:
-                y = 0.0
-            if not overlaps_any(i, x, y, pos[i, 2], pos, gi, gf, head, nxt, 1.0):
+            x = wrap_coord(pos[i, 0] + dx, lx)
+            y = wrap_coord(pos[i, 1] + dy, ly)
+            if not overlaps_any(i, x, y, pos[i, 2], pos, cl, 1.0, cells):
                 pos[i, 0] = x
                 pos[i, 1] = y
-                cell_update(i, pos, gi, gf, head, nxt, prv, cell)
+                cell_update(i, pos, cl)
                 acc += 1
                 break
             dx *= 0.5
@@ -246,15 +267,16 @@ MC_NB_CAP = 128
 def _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, rlist):
     n = pos.shape[0]
     present = np.ones(n, dtype=np.bool_)
-    head, nxt, _prv, _cell = build_cells(pos, present, gi, gf)
+    cl = build_cells(pos, present, gi, gf)
     dvec = np.empty((MC_NB_CAP, 3))
+    cells = np.empty(27, dtype=np.int64)
     for k in range(n):
         ref[k, 0] = pos[k, 0]
         ref[k, 1] = pos[k, 1]
         ref[k, 2] = pos[k, 2]
     for a in range(mobile.shape[0]):
         i = mobile[a]
-        c = gather(i, pos[i, 0], pos[i, 1], pos[i, 2], pos, gi, gf, head, nxt, rlist, nbl[i], dvec)
+        c = gather(i, pos[i, 0], pos[i, 1], pos[i, 2], pos, cl, rlist, nbl[i], dvec, cells)
         if c < 0:
             return False
         nbc[i] = c
@@ -302,16 +324,10 @@ def _mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, sk
                 continue
             if dz > 0.0 and u >= math.exp(-dz / temp):
                 continue
-            x = pos[i, 0] + dx
-            y = pos[i, 1] + dy
-            x -= lx * math.floor(x / lx)
-            y -= ly * math.floor(y / ly)
-            if x >= lx:
-                x = 0.0
-            if y >= ly:
-                y = 0.0
-            ex = fold(x - ref[i, 0], hx, lx)
-            ey = fold(y - ref[i, 1], hy, ly)
+            x = wrap_coord(pos[i, 0] + dx, lx)
+            y = wrap_coord(pos[i, 1] + dy, ly)
+            ex = min_image(x - ref[i, 0], hx, lx)
+            ey = min_image(y - ref[i, 1], hy, ly)
             ez = z - ref[i, 2]
             if ex * ex + ey * ey + ez * ez > half2:
                 if not _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, 1.0 + skin):
@@ -320,8 +336,8 @@ def _mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, sk
             hit = False
             for b in range(nbc[i]):
                 j = nbl[i, b]
-                qx = fold(x - pos[j, 0], hx, lx)
-                qy = fold(y - pos[j, 1], hy, ly)
+                qx = min_image(x - pos[j, 0], hx, lx)
+                qy = min_image(y - pos[j, 1], hy, ly)
                 qz = z - pos[j, 2]
                 if qx * qx + qy * qy + qz * qz < 1.0:
                     hit = True
@@ -374,6 +390,44 @@ def _require_unit(packing: Packing, where: str) -> None:
         raise ValueError(f"{where}: the simulator supports unit diameters only")
 
 
+def check_hard_spheres(
+    pos: np.ndarray, lx: float, ly: float, where: str, tol: float = INPUT_OVERLAP_TOL
+) -> None:
+    """Refuse (`OverlapError`) unit spheres at wrapped centres ``pos`` that overlap by
+    more than ``tol`` diameters or sit below the floor (centre below ``1/2 - tol``),
+    naming the worst pair (or sphere). O(N) with a cell list of side 1."""
+    z = pos[:, 2]
+    below = np.flatnonzero(z < 0.5 - tol)
+    if below.size:
+        k = int(below[np.argmin(z[below])])
+        raise OverlapError(
+            f"{where}: {below.size} sphere(s) below the floor; sphere {k} has its centre at "
+            f"z = {z[k]:.6g} < 1/2 (the floor is z = 0, diameters 1)"
+        )
+    if len(pos) < 2:
+        return
+    gi, gf = make_grid(lx, ly, float(z.min()) - 0.5, float(z.max()) + 1.0, 1.0 + 1e-9)
+    cl = build_cells(pos, np.ones(len(pos), dtype=bool), gi, gf)
+    i, j, d2, count = worst_overlap(pos, cl, (1.0 - tol) ** 2, np.empty(27, dtype=np.int64))
+    if count:
+        d = math.sqrt(d2)
+        raise OverlapError(
+            f"{where}: the input packing overlaps: {count} pair(s) closer than 1 - {tol:g} d; "
+            f"the worst, spheres {i} and {j}, are {d:.6g} d apart (overlap {1.0 - d:.6g} d). "
+            "Restructuring needs a hard-sphere packing (no overlaps)"
+        )
+
+
+def _check_size(n: int, pos: np.ndarray, lx: float, ly: float, p: RestructureParams) -> None:
+    """Refuse (`SystemSizeError`) a cycle whose cell lists would not fit in memory: the
+    dilated column is ``1 + A`` times higher and the MC grid has cells of side ~1."""
+    if n == 0:
+        return
+    z = pos[:, 2]
+    height = (1.0 + float(p.amplitude)) * (float(z.max()) - float(z.min())) + 3.0
+    check_memory(n, grid_cells(lx, ly, 0.0, height, 1.0), "restructure")
+
+
 def restructure(
     packing: Packing,
     params: RestructureParams | None = None,
@@ -399,6 +453,8 @@ def restructure(
     _require_unit(packing, "restructure")
     s_dil, s_mc, s_drop = _seeds(seed, 3)
     pos = packing.wrapped_points()
+    _check_size(packing.n, pos, packing.lx, packing.ly, params)
+    check_hard_spheres(pos, packing.lx, packing.ly, "restructure")
     is_base = np.array(packing.is_base)
     mobile = np.flatnonzero(~is_base).astype(np.int64)
     lx, ly = packing.lx, packing.ly
@@ -416,14 +472,12 @@ def restructure(
     # suffice for the dilation and the MC whatever the move length; the drop and roll
     # needs 1 + drop_step (all spheres a move can reach)
     gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + 1e-9)
-    head, nxt, prv, cell = build_cells(pos, present, gi, gf)
+    cl = build_cells(pos, present, gi, gf)
     rng = np.random.default_rng(s_dil)
     order = rng.permutation(mobile).astype(np.int64)
     h_acc = 0
     if h > 0 and mobile.size:
-        h_acc = _horizontal_moves(
-            pos, order, gi, gf, head, nxt, prv, cell, h, params.dilation_shrinks, s_dil
-        )
+        h_acc = _horizontal_moves(pos, order, cl, h, params.dilation_shrinks, s_dil)
     t1 = time.perf_counter()
 
     # ---- 2. Monte Carlo compression
@@ -456,7 +510,7 @@ def restructure(
     zmax = float(pos[:, 2].max()) + 1.0
     step = _fit_step(params.drop_step, lx, ly, params.contact_tol, "restructure")
     gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + step + params.contact_tol + 1e-9)
-    head, nxt, prv, cell = build_cells(pos, present, gi, gf)
+    cl = build_cells(pos, present, gi, gf)
     stable = np.array(is_base)
     sup = np.full((packing.n, 3), NO_SUPPORT, dtype=np.int64)
     counters = np.zeros(dr.N_COUNTERS, dtype=np.int64)
@@ -466,12 +520,7 @@ def restructure(
         is_base,
         stable,
         sup,
-        gi,
-        gf,
-        head,
-        nxt,
-        prv,
-        cell,
+        cl,
         params.drop_step,
         params.contact_tol,
         _STABILITY[params.stability],
@@ -481,8 +530,10 @@ def restructure(
         counters,
     )
     t3 = time.perf_counter()
-    if counters[5]:
-        raise RuntimeError(f"restructure: neighbour buffer overflow ({counters[5]} times)")
+    if counters[dr.C_OVERFLOW]:
+        raise RuntimeError(
+            f"restructure: neighbour buffer overflow ({counters[dr.C_OVERFLOW]} times)"
+        )
 
     out = Packing(
         points=pos,
@@ -508,11 +559,11 @@ def restructure(
         horizontal_acceptance=h_acc / nmob,
         mc_acceptance=acc / tried if tried else 0.0,
         mc_sweeps_done=int(done),
-        n_guard=int(counters[0]),
-        n_nudges=int(counters[1]),
-        n_stalled=int(counters[2]),
-        n_triangle_only=int(counters[3]),
-        n_final_invalid=int(counters[4]),
-        n_turns=int(counters[6]),
+        n_guard=int(counters[dr.C_GUARD]),
+        n_nudges=int(counters[dr.C_NUDGE]),
+        n_stalled=int(counters[dr.C_STALLED]),
+        n_triangle_only=int(counters[dr.C_TRIANGLE_ONLY]),
+        n_final_invalid=int(counters[dr.C_FINAL_INVALID]),
+        n_turns=int(counters[dr.C_TURNS]),
     )
     return out, info

@@ -92,3 +92,12 @@ def test_check_packing_detects_violations(dep):
     assert rep.bad_sentinel == (i,) and rep.n_unstable == 1
     with pytest.raises(sim.PackingInvariantError):
         rep.raise_if_failed()
+
+
+def test_deposit_refuses_what_cannot_fit_in_memory():
+    """10^9 spheres need ~1.5 TB for positions and cell lists: refused before any
+    allocation with a message saying why."""
+    with pytest.raises(sim.SystemSizeError, match="GB") as exc:
+        sim.deposit(10**9, lx=10.0, ly=10.0, seed=0)
+    assert "memory" in str(exc.value)
+    assert isinstance(exc.value, ValueError)

@@ -29,44 +29,18 @@ class Turner:
         self.crit = crit
         self.ctol = ctol
         n = len(self.pos)
-        self.gi, self.gf = make_grid(L, L, 0.0, 12.0, 1.0 + step + ctol + 1e-9)
-        self.head, self.nxt, self.prv, self.cell = build_cells(
-            self.pos, np.ones(n, dtype=bool), self.gi, self.gf
-        )
-        self.buf = (
-            np.empty(dr.NB_CAP, dtype=np.int64),
-            np.empty((dr.NB_CAP, 3)),
-            np.empty(dr.MAX_CONTACTS, dtype=np.int64),
-            np.empty((dr.MAX_CONTACTS, 3)),
-            np.empty(3, dtype=np.int64),
-            np.empty(3),
-            np.empty(3),
-            np.empty(3, dtype=np.int64),
-            np.zeros(dr.N_COUNTERS, dtype=np.int64),
-            -np.ones(n, dtype=np.int64),
-            -np.ones((n, 2), dtype=np.int64),
-        )
+        gi, gf = make_grid(L, L, 0.0, 12.0, 1.0 + step + ctol + 1e-9)
+        self.gf = gf
+        self.cells = build_cells(self.pos, np.ones(n, dtype=bool), gi, gf)
+        self.ws = dr.make_workspace(n, np.zeros(dr.N_COUNTERS, dtype=np.int64))
 
     def turn(self):
         i = len(self.pos) - 1
-        return dr.sphere_turn(
-            i,
-            self.pos,
-            self.gi,
-            self.gf,
-            self.head,
-            self.nxt,
-            self.prv,
-            self.cell,
-            self.step,
-            self.ctol,
-            self.crit,
-            *self.buf,
-        )
+        return dr.sphere_turn(i, self.pos, self.cells, self.step, self.ctol, self.crit, self.ws)
 
     @property
     def sup(self):
-        return self.buf[7]
+        return self.ws.sup_out
 
     def dist(self, j):
         d = self.pos[-1] - self.pos[j]
@@ -104,7 +78,7 @@ def test_roll_on_one_keeps_distance(theta, phi, radius, step):
             break
         assert abs(w.dist(0) - radius) < 1e-12
     assert w.pos[-1, 2] < z0
-    assert w.buf[8][0] == 0  # no overlap guard needed
+    assert w.ws.counters[dr.C_GUARD] == 0  # no overlap guard needed
 
 
 @settings(max_examples=60, deadline=None)

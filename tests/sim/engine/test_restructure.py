@@ -91,6 +91,8 @@ def test_params_roundtrip_and_validation():
     assert sim.RestructureParams(amplitude=0.4).horizontal == pytest.approx(0.2)
     for bad, match in [
         (dict(amplitude=-0.1), "amplitude"),
+        (dict(amplitude=0.0), "amplitude"),
+        (dict(amplitude=10.5), "amplitude"),
         (dict(mc_temperature=0.0), "mc_temperature"),
         (dict(mc_sweeps=1.5), "mc_sweeps"),
         (dict(stability="x"), "stability"),
@@ -101,6 +103,45 @@ def test_params_roundtrip_and_validation():
             sim.RestructureParams(**bad)
     with pytest.raises(ValueError, match="unknown"):
         sim.RestructureParams.from_dict({"amplitud": 0.3})
+    assert sim.RestructureParams(amplitude=sim.engine.MAX_AMPLITUDE).amplitude == 10.0
+
+
+def _moved(p, i, new_xyz):
+    pts = np.array(p.points)
+    pts[i] = new_xyz
+    return p.replace(points=pts)
+
+
+@pytest.mark.parametrize("gap", [0.0, 0.3, 0.7])
+def test_restructure_refuses_overlapping_input(dep, gap):
+    """Coincident spheres (gap 0: a division by zero in the drop and roll) and overlaps
+    of 0.7 d and 0.3 d (kept by the MC, which only tests the moved sphere) are refused
+    before any work, naming the worst pair and its overlap. Sphere i is put at distance
+    ``gap`` from j; for gap <= 0.3 every other sphere is >= 1 - gap from i, so (i, j) is
+    the worst pair."""
+    i = int(np.flatnonzero(~np.asarray(dep.is_base))[10])
+    j = i + 1
+    target = np.array(dep.points[j]) + np.array([gap, 0.0, 0.0])
+    bad = _moved(dep, i, target)
+    with pytest.raises(sim.OverlapError, match="the input packing overlaps") as exc:
+        sim.restructure(bad, seed=1)
+    assert isinstance(exc.value, ValueError)
+    if gap <= 0.3:
+        assert f"spheres {min(i, j)} and {max(i, j)}" in str(exc.value)
+        assert f"overlap {1.0 - gap:.6g} d" in str(exc.value)
+
+
+def test_restructure_refuses_sphere_below_floor(dep):
+    i = int(np.flatnonzero(~np.asarray(dep.is_base))[3])
+    x, y, _ = dep.points[i]
+    with pytest.raises(sim.OverlapError, match=f"sphere {i}"):
+        sim.restructure(_moved(dep, i, [x, y, 0.2]), seed=1)
+
+
+def test_restructure_accepts_touching_spheres(dep):
+    """Contacts (gap 0 up to round-off) are not overlaps: the deposit's own output,
+    full of exact contacts, passes the input check."""
+    assert sim.restructure(dep, sim.RestructureParams(mc_sweeps=1), seed=2).n == dep.n
 
 
 @pytest.mark.slow
