@@ -8,6 +8,7 @@ Public API (explicit re-exports only).
 from . import analysis as analysis
 from . import figures as figures
 from . import fits as fits
+from . import quantities as quantities
 from . import report as report
 from .analysis import Analysis as Analysis
 from .analysis import AnalysisOptions as AnalysisOptions
@@ -19,6 +20,10 @@ from .fits import Estimate as Estimate
 from .fits import Fit as Fit
 from .fits import FitError as FitError
 from .fits import bootstrap_fit as bootstrap_fit
+from .quantities import PAPER_NUMBERS as PAPER_NUMBERS
+from .quantities import QUANTITIES as QUANTITIES
+from .quantities import PaperNumber as PaperNumber
+from .quantities import Quantity as Quantity
 from .report import comparison as comparison
 from .report import write_report as write_report
 from .reproduce import PRESETS as PRESETS

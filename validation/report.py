@@ -4,7 +4,9 @@
 ``results.json``, ``results.md`` and ``results.tex``.
 
 Each row carries: our value and standard error (bootstrap over configurations), the
-paper's value (ALGORITHMS.md section 4) and its quoted uncertainty where it gives one
+paper's value (ALGORITHMS.md section 4; each defined once, by its quantity in
+`validation.quantities`, table rows in the order of `validation.quantities.QUANTITIES`)
+and its quoted uncertainty where it gives one
 (only Z = 4.6 +- 0.1; the others are quoted as "~" and get none), n_sigma = (ours -
 paper) / sqrt(se^2 + se_paper^2), a status and a **role**:
 
@@ -26,7 +28,6 @@ below `validation.fits.POOR_FIT_P_VALUE`: such numbers are reported, not hidden.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -35,154 +36,14 @@ from typing import Any
 
 from .analysis import Analysis
 from .fits import Estimate
-
-
-@dataclasses.dataclass(frozen=True)
-class PaperNumber:
-    """One number of the paper: value, quoted uncertainty, role, figure, kind of comparison."""
-
-    key: str
-    label: str
-    paper: float | None
-    paper_stderr: float = 0.0
-    role: str = "measured"
-    figure: str = ""
-    kind: str = "value"  # "value", "upper_bound", "none"
-    note: str = ""
-
-
-#: the paper's numbers (ALGORITHMS.md section 4) and the quantities we add beside them
-PAPER_NUMBERS: tuple[PaperNumber, ...] = (
-    PaperNumber(
-        "phi",
-        "volume fraction Φ (reference run)",
-        0.58,
-        role="calibrated",
-        note="target set through the shaking amplitude",
-    ),
-    PaperNumber("p", "linear length law p (least squares)", 0.37, figure="figflin"),
-    PaperNumber("p_mle", "linear length law p (truncated MLE)", 0.37, figure="figflin"),
-    PaperNumber("alpha", "α = -ln p", 0.99, figure="figflin"),
-    PaperNumber("tau", "all-bridge size exponent τ (least squares)", 2.00, figure="figfall"),
-    PaperNumber("tau_mle", "all-bridge size exponent τ (discrete MLE)", 2.00, figure="figfall"),
-    PaperNumber("complex_dominance_n", "complex bridges dominate from n", 8.0),
-    PaperNumber("nu_lin", "linear diameter exponent ν_lin (vs n - 1)", 0.66, figure="figrlin"),
-    PaperNumber("D_lin", "fractal dimension D_lin = 1/ν_lin", 1.51, figure="figrlin"),
-    PaperNumber("nu_all", "all-bridge diameter exponent ν_all (n > 5)", 0.74, figure="figrall"),
-    PaperNumber(
-        "sigma_eq2",
-        "σ²_eq (Thvar, stationary term, common fit)",
-        0.093,
-        role="theory fit",
-        figure="figvar",
-    ),
-    PaperNumber(
-        "a", "a (Thvar, stationary term, common fit)", 0.55, role="theory fit", figure="figvar"
-    ),
-    PaperNumber(
-        "sigma_eq2_full",
-        "σ²_eq (Thvar, full form)",
-        0.093,
-        role="theory fit",
-        figure="figvar",
-        note="paper: transients invisible",
-    ),
-    PaperNumber("a_full", "a (Thvar, full form)", 0.55, role="theory fit", figure="figvar"),
-    PaperNumber(
-        "sigma0_2_full",
-        "σ²_0 (Thvar, full form)",
-        None,
-        role="theory fit",
-        figure="figvar",
-        kind="none",
-    ),
-    PaperNumber(
-        "sigma2_n4",
-        "σ² of Θ at n = 4 (sin-corrected half-Gaussian)",
-        None,
-        figure="figgauss",
-        kind="none",
-        note="paper: Gaussian to a good approximation",
-    ),
-    PaperNumber(
-        "sigma2_n4_hist",
-        "σ² of Θ at n = 4 (histogram / sin Θ, the paper's way)",
-        None,
-        figure="figgauss",
-        kind="none",
-    ),
-    PaperNumber(
-        "sigma_eq2_alt_s",
-        "σ²_eq (Thvar stationary, other map n -> s)",
-        0.093,
-        role="theory fit",
-        figure="figvar",
-        note="s = n instead of n - 1",
-    ),
-    PaperNumber(
-        "a_alt_s",
-        "a (Thvar stationary, other map n -> s)",
-        0.55,
-        role="theory fit",
-        figure="figvar",
-    ),
-    PaperNumber("Z", "mean coordination Z", 4.6, paper_stderr=0.1),
-    PaperNumber(
-        "fraction_in_bridges",
-        "fraction of spheres in bridges (largest Φ mean)",
-        0.70,
-        kind="upper_bound",
-        note="paper: up to ~70 %",
-    ),
-    PaperNumber(
-        "azimuth_max_dev",
-        "azimuth: largest deviation per 5° bin",
-        0.02,
-        kind="upper_bound",
-        note="paper: flat within 2 %",
-    ),
-    PaperNumber(
-        "azimuth_dipole",
-        "azimuth: first-harmonic amplitude R = abs(<exp(iφ)>)",
-        0.0,
-        note="flat law: 0 (biased > 0 by ~1/sqrt(N)); Rayleigh test in the notes",
-    ),
-    PaperNumber(
-        "zeta_vertical",
-        "vertical extent exponent of linear bridges",
-        0.5,
-        role="prediction",
-        figure="figzed",
-        note="zed: Z_n ~ n^{1/2}",
-    ),
-    PaperNumber(
-        "zeta_horizontal",
-        "horizontal extent exponent of linear bridges",
-        0.66,
-        figure="figzed",
-        note="paper: superdiffusive, as ν_lin",
-    ),
-    PaperNumber(
-        "b_tail_rate",
-        "exponential tail rate of P(b/<b>)",
-        None,
-        figure="fig8",
-        kind="none",
-        note="paper: exponential tail",
-    ),
-    PaperNumber(
-        "nonlinear_b",
-        "nonlinear coupling b (beyond the paper)",
-        None,
-        role="theory fit",
-        figure="fignonlin",
-        kind="none",
-    ),
-    PaperNumber("linear_fraction", "fraction of bridges that are linear", None, kind="none"),
-)
+from .quantities import PAPER_NUMBERS as PAPER_NUMBERS
+from .quantities import PaperNumber as PaperNumber
 
 #: keys that must be in results.json
 REQUIRED_KEYS = ("p", "tau", "nu_lin", "nu_all", "sigma_eq2", "a", "Z", "phi")
+
+
+_KIND = {pn.key: pn.kind for pn in PAPER_NUMBERS}
 
 
 def _status(pn: PaperNumber, e: Estimate) -> tuple[float | None, str]:
@@ -273,7 +134,7 @@ def _ours(r: dict[str, Any]) -> str:
 def _paper(r: dict[str, Any]) -> str:
     if r["paper"] is None:
         return "–"
-    bound = "≤ " if r["key"] in ("azimuth_max_dev", "fraction_in_bridges") else "~"
+    bound = "≤ " if _KIND.get(r["key"]) == "upper_bound" else "~"
     if r["paper_stderr"]:
         return f"{_fmt(r['paper'])} ± {_fmt(r['paper_stderr'])}"
     return f"{bound}{_fmt(r['paper'])}"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from validation import figures
+from validation import figures, quantities
 
 
 def test_every_figure_written(synthetic_analysis, tmp_path):
@@ -25,9 +25,10 @@ def test_every_figure_written(synthetic_analysis, tmp_path):
 def test_figflin_shows_the_histogram_and_both_fits(synthetic_analysis):
     plt = figures._plt()
     fig, ax = plt.subplots()
-    figures.fig_flin(synthetic_analysis, ax)
+    quantities.LINEAR_LENGTHS.plot(synthetic_analysis, ax)
     an = synthetic_analysis
-    sizes, counts = an.data[an.reference_phi]["flin_hist"]
+    hist = an.result(quantities.LINEAR_LENGTHS).hist
+    sizes, counts = hist.sizes, hist.counts
     # the error-bar container holds one point per populated size
     pts = ax.containers[0].lines[0].get_xdata()
     assert np.array_equal(pts, sizes[counts > 0])
@@ -41,8 +42,8 @@ def test_figvar_overlays_thvar(synthetic_analysis):
 
     plt = figures._plt()
     fig, ax = plt.subplots()
-    figures.fig_var(synthetic_analysis, ax)
-    st = synthetic_analysis.common["thvar_stationary"]
+    quantities.ANGLE_VARIANCE.plot(synthetic_analysis, ax)
+    st = synthetic_analysis.pooled_result(quantities.ANGLE_VARIANCE).stationary
     line = ax.get_lines()[-3]  # stationary fit, full fit, paper curve are the last three
     x, y = line.get_xdata(), line.get_ydata()
     want = theory.mean_angle_variance_stationary(

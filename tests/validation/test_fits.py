@@ -220,8 +220,10 @@ def test_analyse_recovers_synthetic_parameters():
     assert an.reference_phi == 0.58
     assert set(an.per_phi) == {0.56, 0.58}
     assert an.counts["configurations"] == 40
-    prof = an.data[0.58]["sigma2_profile"]
-    assert np.all(np.diff(prof["n"]) > 0) and np.all(prof["se"] > 0)
+    from validation.quantities import ANGLE_VARIANCE
+
+    prof = an.result(ANGLE_VARIANCE, 0.58).profile
+    assert np.all(np.diff(prof.n) > 0) and np.all(prof.se > 0)
 
 
 def test_analyse_reports_missing_columns():

@@ -60,8 +60,8 @@ def _one_estimate(key, value, se, quality=None, poor=False):
         analysis.Analysis(
             estimates={key: e},
             per_phi={},
-            data={},
-            common={},
+            results={},
+            pooled={},
             counts={},
             reference_phi=0.58,
             options=analysis.AnalysisOptions(),
