@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from .arguments import check_n_boot as check_n_boot
 from .fits import ConfigBootstrap, Estimate
 from .fits.sizes import _as_int_sizes
 from .quantities.base import Fitting, Quantity, Sample
@@ -78,6 +79,9 @@ class AnalysisOptions:
     tail_x_min: float = 1.5
     reference_phi: float = 0.58
     nonlinear: bool = True
+
+    def __post_init__(self) -> None:
+        check_n_boot(self.n_boot, what="AnalysisOptions.n_boot")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -38,6 +38,7 @@ from .analysis import Analysis
 from .fits import Estimate
 from .quantities import PAPER_NUMBERS as PAPER_NUMBERS
 from .quantities import PaperNumber as PaperNumber
+from .tex import tex_escape as tex_escape
 
 #: keys that must be in results.json
 REQUIRED_KEYS = ("p", "tau", "nu_lin", "nu_all", "sigma_eq2", "a", "Z", "phi")
@@ -147,6 +148,33 @@ def _quality(r: dict[str, Any]) -> str:
     return f"χ²/dof = {q['chi2_per_dof']:.2f} ({q['dof']}), p = {_fmt(q['p_value'], 2)}"
 
 
+#: the numbers `summary` prints (the headline of the job)
+SUMMARY_KEYS = ("phi", "Z", "p", "tau", "nu_lin", "nu_all", "sigma_eq2", "a")
+_ASCII = {"±": "+-", "≤": "<=", "–": "-", "σ": "sigma"}
+
+
+def _ascii(s: str) -> str:
+    for k, v in _ASCII.items():
+        s = s.replace(k, v)
+    return s
+
+
+def summary(analysis: Analysis, keys: tuple[str, ...] = SUMMARY_KEYS) -> str:
+    """The terminal summary of the job (ASCII): for each headline number, ours with its
+    standard error, the paper's value, n_sigma and the status of the comparison."""
+    rows = {r["key"]: r for r in comparison(analysis)}
+    lines = [f"  {'':10s} {'ours':>18s}  {'paper':>12s}  {'n_sigma':>7s}  status"]
+    for k in keys:
+        r = rows.get(k)
+        if r is None:
+            continue
+        lines.append(
+            f"  {k:10s} {_ascii(_ours(r)):>18s}  {_ascii(_paper(r)):>12s}  "
+            f"{_ascii(_fmt(r['n_sigma'], 2)):>7s}  {_ascii(r['status'])}"
+        )
+    return "\n".join(lines)
+
+
 def markdown(analysis: Analysis, meta: dict[str, Any] | None = None) -> str:
     """results.md: the comparison table, per-Phi numbers, counts and failures."""
     meta = meta or {}
@@ -217,47 +245,6 @@ def markdown(analysis: Analysis, meta: dict[str, Any] | None = None) -> str:
         "",
     ]
     return "\n".join(lines)
-
-
-_TEX_ESCAPE = {
-    "&": r"\&",
-    "%": r"\%",
-    "$": r"\$",
-    "#": r"\#",
-    "_": r"\_",
-    "{": r"\{",
-    "}": r"\}",
-    "~": r"$\sim$",
-    "^": r"\^{}",
-    "\\": r"\textbackslash{}",
-}
-_TEX_UNICODE = {
-    "Φ": r"$\Phi$",
-    "α": r"$\alpha$",
-    "τ": r"$\tau$",
-    "ν": r"$\nu$",
-    "σ": r"$\sigma$",
-    "²": r"$^2$",
-    "Θ": r"$\Theta$",
-    "±": r"$\pm$",
-    "≤": r"$\le$",
-    "χ": r"$\chi$",
-    "°": r"$^\circ$",
-    "–": "--",
-    "->": r"$\to$",
-    "≥": r"$\ge$",
-    "≠": r"$\neq$",
-    "⟨": r"$\langle$",
-    "⟩": r"$\rangle$",
-}
-
-
-def tex_escape(s: str) -> str:
-    """Escape a string for LaTeX text mode (and map the Greek letters used in labels)."""
-    out = "".join(_TEX_ESCAPE.get(ch, ch) for ch in str(s))
-    for k, v in _TEX_UNICODE.items():
-        out = out.replace(k, v)
-    return out
 
 
 def latex(analysis: Analysis, meta: dict[str, Any] | None = None) -> str:

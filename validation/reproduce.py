@@ -29,6 +29,7 @@ Either way the Phi actually reached is measured and reported beside its target.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import platform
@@ -43,6 +44,8 @@ import numpy as np
 from . import figures as _figures
 from . import report as _report
 from .analysis import Analysis, AnalysisOptions, analyse
+from .arguments import check_n_boot
+from .outputs import check_output_dir
 
 
 @dataclasses.dataclass(frozen=True)
@@ -214,18 +217,35 @@ def _phi_target(run: Any, fallback: float | None) -> float:
     return float(np.round(np.mean(run.phi), 2))
 
 
+def relative_path(path: str | os.PathLike[str], start: str | os.PathLike[str]) -> str:
+    """``path`` relative to the folder ``start`` (POSIX separators), as results.json and
+    configs.csv record a run: the record does not depend on where the job ran."""
+    return Path(os.path.relpath(Path(path).absolute(), Path(start).absolute())).as_posix()
+
+
+def sha256(path: str | os.PathLike[str]) -> str:
+    """SHA-256 of a file's bytes (hex), read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def catalogue_runs(
     paths: Sequence[str | os.PathLike[str]],
     *,
     targets: Sequence[float | None] | None = None,
     progress: bool = True,
+    relative_to: str | os.PathLike[str] | None = None,
 ) -> tuple[Any, Any]:
     """Bridges of every configuration of every run: (bridges, configs) DataFrames.
 
     ``config`` labels are unique over runs (run index * 1_000_000 + configuration);
     ``phi_target`` is the run's stored target, else ``targets[i]``, else its measured
     mean Phi rounded to 0.01. Columns of ``configs``: run, index, phi_target, phi, Z,
-    n_unstable and the `BridgeCatalogue.summary` counts.
+    n_unstable and the `BridgeCatalogue.summary` counts; ``run`` is the path as given, or
+    relative to the folder ``relative_to``.
     """
     import pandas as pd
     from tqdm.auto import tqdm
@@ -251,7 +271,7 @@ def catalogue_runs(
             rows.append(
                 {
                     "config": cid,
-                    "run": str(p),
+                    "run": str(p) if relative_to is None else relative_path(p, relative_to),
                     "index": k,
                     "phi_target": target,
                     "phi": float(run.phi[k]),
@@ -304,16 +324,30 @@ def reproduce(
     - `runs_dir`: where new runs go (default ``<out_dir>/runs``); existing run files
       there are resumed, never overwritten.
     - `seed`: master seed; chain i gets seed + i. The bootstrap uses `seed` too.
-    - `n_boot`: bootstrap replicates (default: the preset's).
+    - `n_boot`: bootstrap replicates (default: the preset's), an integer >= 0.
     - `calibration`: a calibration table (`bridgestat calibrate`) to set Phi by target.
     - `make_figures`: False writes the tables only (``--no-figures``).
+
+    Every check comes before any work (`validation.outputs.OutputPathError` for an output
+    folder that cannot be written, FileExistsError, FileNotFoundError for a missing run
+    file or calibration table, ValueError for a bad option); a refused call creates
+    nothing. results.json and configs.csv record the runs by their path relative to
+    ``out_dir`` and their SHA-256 (``meta.run_sha256``).
     """
-    p = PRESETS[preset] if isinstance(preset, str) else preset
     if isinstance(preset, str) and preset not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
+    p = PRESETS[preset] if isinstance(preset, str) else preset
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
-    out = Path(out_dir)
+    # every check before any work: outputs, options, inputs; a refused call creates nothing
+    out = check_output_dir(out_dir)
+    if not runs:
+        runs_dir = check_output_dir(
+            runs_dir if runs_dir is not None else out / "runs", what="--runs-dir"
+        )
+    opts = dict(p.analysis)
+    opts.update(n_boot=p.n_boot if n_boot is None else check_n_boot(n_boot), seed=seed)
+    options = AnalysisOptions(**opts)
     old = existing_outputs(out)
     # results.json is written last: without it the folder holds an unfinished job (killed
     # while simulating, analysing or plotting), which is continued; its partial outputs
@@ -323,36 +357,38 @@ def reproduce(
             f"{out} already holds outputs ({', '.join(x.name for x in old[:4])}...): "
             "pass --force to replace them, or choose another --out"
         )
+    run_paths = [Path(r) for r in runs] if runs else []
+    for r in run_paths:
+        if not r.is_file():
+            raise FileNotFoundError(f"--from {r}: no such run file")
+    calibration_file = isinstance(calibration, str | os.PathLike)
+    if calibration_file and not runs and not Path(calibration).is_file():
+        raise FileNotFoundError(f"--calibration {calibration}: no such calibration table")
     if old and not (out / "results.json").exists():
         _log(progress, f"{out}: unfinished job found; continuing it (partial outputs replaced)")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if runs:
-        run_paths = [Path(r) for r in runs]
-        for r in run_paths:
-            if not r.exists():
-                raise FileNotFoundError(f"--from {r}: no such run file")
         _log(progress, f"analysing {len(run_paths)} stored run(s)")
     else:
         _log(progress, f"preset {p.name}: {p.description}")
         run_paths = simulate(
             p,
-            Path(runs_dir) if runs_dir is not None else out / "runs",
+            Path(runs_dir),
             seed=seed,
             calibration=calibration,
             progress=progress,
         )
     t_sim = time.perf_counter() - t0
     targets = None if runs else [s.target for s in p.phis]
-    bridges, configs = catalogue_runs(run_paths, targets=targets, progress=progress)
+    bridges, configs = catalogue_runs(
+        run_paths, targets=targets, progress=progress, relative_to=out
+    )
     if len(bridges) == 0:
         raise RuntimeError("no bridges in any configuration: nothing to analyse")
     bridges.to_csv(out / "bridges.csv", index=False)
     configs.to_csv(out / "configs.csv", index=False)
     t_br = time.perf_counter() - t0 - t_sim
-    opts = dict(p.analysis)
-    opts.update(n_boot=p.n_boot if n_boot is None else int(n_boot), seed=seed)
-    options = AnalysisOptions(**opts)
     _log(progress, f"fitting ({options.n_boot} bootstrap replicates over configurations)")
     an = analyse(bridges, configs, options, progress=progress)
     t_fit = time.perf_counter() - t0 - t_sim - t_br
@@ -371,8 +407,13 @@ def reproduce(
         "phis": sorted(float(x) for x in configs["phi_target"].unique()),
         "seed": seed,
         "n_boot": options.n_boot,
-        "runs": [str(r) for r in run_paths],
-        "calibration": str(calibration) if calibration else None,
+        "runs": [relative_path(r, out) for r in run_paths],
+        "run_sha256": {relative_path(r, out): sha256(r) for r in run_paths},
+        "calibration": (
+            relative_path(calibration, out)
+            if calibration_file
+            else (str(calibration) if calibration is not None else None)
+        ),
         "amplitudes": {f"{s.target:g}": s.amplitude for s in p.phis} if not runs else None,
         "wall_s": {"simulate": t_sim, "bridges": t_br, "fit": t_fit},
         "python": platform.python_version(),

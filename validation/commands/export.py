@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
         if out.exists():
             raise FileExistsError(f"--out {out} exists; nothing is overwritten")
         from sim.io import formats
+
         run_ = sim.load_run(args.run_file)
         if len(run_) == 0:
             raise ValueError(f"{args.run_file}: no configuration stored yet")

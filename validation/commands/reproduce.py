@@ -26,6 +26,8 @@ HELP = "The main job: simulate, analyse bridges, fit, compare with theory, plot"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from validation.arguments import bootstrap_argument
+
     parser.add_argument(
         "--preset",
         choices=("smoke", "quick", "paper"),
@@ -45,7 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs-dir", default=None, help="where new runs go (default OUT/runs)")
     parser.add_argument("--seed", type=int, default=1, help="master seed (default 1)")
     parser.add_argument(
-        "--bootstrap", type=int, default=None, metavar="B", help="bootstrap replicates"
+        "--bootstrap",
+        type=bootstrap_argument,
+        default=None,
+        metavar="B",
+        help="bootstrap replicates over configurations (integer >= 0; default: the preset's)",
     )
     parser.add_argument(
         "--calibration",
@@ -58,12 +64,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from validation.report import summary
     from validation.reproduce import reproduce
 
     out = args.out or f"out/reproduce-{args.preset if not args.runs else 'from-runs'}"
-    if args.bootstrap is not None and args.bootstrap < 0:
-        print("bridgestat reproduce: --bootstrap must be >= 0", file=sys.stderr)
-        return 2
     try:
         res = reproduce(
             out,
@@ -80,11 +84,6 @@ def run(args: argparse.Namespace) -> int:
     except (FileExistsError, FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"bridgestat reproduce: {exc}", file=sys.stderr)
         return 2
-    est = res.analysis.estimates
     print(f"results: {res.out_dir / 'results.md'}")
-    for k in ("phi", "Z", "p", "tau", "nu_lin", "nu_all", "sigma_eq2", "a"):
-        e = est.get(k)
-        if e is not None:
-            poor = "  (poor fit)" if e.poor_fit else ""
-            print(f"  {k:10s} {e.value:.4g} +- {e.stderr:.2g}{poor}")
+    print(summary(res.analysis))
     return 0

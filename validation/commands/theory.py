@@ -15,13 +15,10 @@ comparison fails.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 HELP = "Print every symbolic derivation of the paper's theory (and check it against the paper)"
-
-_EXTENSIONS = (".json", ".tex")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,126 +37,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _status(matched: bool | None) -> str:
-    return {True: "MATCH", False: "MISMATCH", None: "no printed form"}[matched]
-
-
-def _records(checks, descriptions, elapsed):
-    import sympy as sp
-
-    recs = []
-    for c in checks:
-        lhs, what = descriptions.get(c.label, (c.label, ""))
-        derived, printed = c.derived, c.printed
-        if isinstance(derived, sp.Eq):  # `ou`: show the right-hand sides under lhs
-            derived = derived.rhs
-            printed = None if printed is None else printed.rhs
-        recs.append(
-            {
-                "label": c.label,
-                "description": what,
-                "lhs_latex": lhs,
-                "derived_latex": sp.latex(derived),
-                "derived_sympy": sp.srepr(c.derived),
-                "derived_str": str(c.derived),
-                "printed_latex": None if printed is None else sp.latex(printed),
-                "matched": c.matched,
-                "check": c.how,
-            }
-        )
-    return {
-        "source": "Mehta, Barker & Luck (2004), section on bridge orientation; "
-        "derived with sympy by theory.symbolic",
-        "derivation_time_s": elapsed,
-        "all_matched": all(r["matched"] is not False for r in recs),
-        "derivations": recs,
-    }
-
-
-def _tex(doc: dict) -> str:
-    lines = [
-        r"\documentclass{article}",
-        r"\usepackage{amsmath,amssymb}",
-        r"\begin{document}",
-        r"\section*{Symbolic derivations (bridgestat theory)}",
-        doc["source"].replace("&", r"\&") + ".",
-        "",
-    ]
-    for r in doc["derivations"]:
-        label = r["label"].replace("_", r"\_")
-        status = _status(r["matched"])
-        check = r["check"].replace("_", r"\_").replace("`", "")
-        lines.append(rf"\paragraph{{{label}}} ({status}: {check})")
-        lines.append(r"\begin{align*}")
-        lines.append(rf"{r['lhs_latex']} &= {r['derived_latex']}")
-        if r["printed_latex"] is not None:
-            lines.append(rf"\\ \text{{compared with}}\quad &{r['printed_latex']}")
-        lines.append(r"\end{align*}")
-    lines += [r"\end{document}", ""]
-    return "\n".join(lines)
-
-
 def run(args: argparse.Namespace) -> int:
-    out: Path | None = args.out
-    if out is not None:
-        if out.suffix.lower() not in _EXTENSIONS:
-            print(
-                f"bridgestat theory: --out {out}: unsupported extension {out.suffix!r} "
-                f"(use one of {', '.join(_EXTENSIONS)})",
-                file=sys.stderr,
-            )
-            return 2
-        if out.exists() and not args.force:
-            print(
-                f"bridgestat theory: --out {out}: file exists; refusing to overwrite "
-                "(pass --force to replace it)",
-                file=sys.stderr,
-            )
-            return 2
+    from validation.derivations import check_derivations_file, derive, status
+    from validation.outputs import OutputPathError
 
+    try:
+        if args.out is not None:  # before the derivations (seconds of sympy)
+            check_derivations_file(args.out, force=args.force)
+    except OutputPathError as exc:
+        print(f"bridgestat theory: {exc}", file=sys.stderr)
+        return 2
     import sympy as sp
 
-    from theory import symbolic
-
-    derived = symbolic.derivations()
-    elapsed = symbolic.derivation_time()
-    cpu = symbolic.derivation_cpu_time()
-    checks = symbolic.check_derivations()
-    assert [c.label for c in checks] == list(derived)
-
-    width = max(len(c.label) for c in checks)
-    for c in checks:
-        lhs, what = symbolic.DESCRIPTIONS.get(c.label, (c.label, ""))
-        print(f"{c.label:<{width}}  [{_status(c.matched)}]  {what}")
-        expr = c.derived.rhs if isinstance(c.derived, sp.Eq) else c.derived
-        if args.pretty:
-            print(sp.pretty(expr, use_unicode=True))
-        else:
-            print(f"    {lhs} = {sp.latex(expr)}")
+    d = derive()
+    width = max(len(c.label) for c in d.checks)
+    for c in d.checks:
+        lhs, what = d.descriptions.get(c.label, (c.label, ""))
+        print(f"{c.label:<{width}}  [{status(c.matched)}]  {what}")
+        expr = d.expression(c)
+        print(sp.pretty(expr, use_unicode=True) if args.pretty else f"    {lhs} = {sp.latex(expr)}")
         if c.matched is not None:
             print(f"    check: {c.how}")
-    n_bad = sum(c.matched is False for c in checks)
-    n_ok = sum(c.matched is True for c in checks)
-    n_na = sum(c.matched is None for c in checks)
     print(
-        f"\n{len(checks)} derivations in {elapsed:.2f} s wall ({cpu:.2f} s CPU): {n_ok} matched, "
-        f"{n_bad} mismatched, {n_na} without a printed form"
+        f"\n{len(d.checks)} derivations in {d.elapsed:.2f} s wall ({d.cpu:.2f} s CPU): "
+        f"{d.n_matched} matched, {d.n_mismatched} mismatched, {d.n_unprinted} without a printed "
+        "form"
     )
-
-    if out is not None:
-        doc = _records(checks, symbolic.DESCRIPTIONS, elapsed)
-        doc["derivation_cpu_time_s"] = cpu
-        text = json.dumps(doc, indent=2) + "\n" if out.suffix.lower() == ".json" else _tex(doc)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        mode = "w" if args.force else "x"  # "x": never overwrite (race-free)
+    if args.out is not None:
         try:
-            with open(out, mode, encoding="utf-8") as fh:
-                fh.write(text)
-        except FileExistsError:
-            print(
-                f"bridgestat theory: --out {out}: file exists; refusing to overwrite",
-                file=sys.stderr,
-            )
+            print(f"wrote {d.write(args.out, force=args.force)}")
+        except OutputPathError as exc:
+            print(f"bridgestat theory: {exc}", file=sys.stderr)
             return 2
-        print(f"wrote {out}")
-    return 1 if n_bad else 0
+    return 1 if d.n_mismatched else 0

@@ -91,13 +91,15 @@ class Quantity:
     """One figure or quantity of the paper (see the module docstring).
 
     Subclasses set ``label``, ``numbers`` and, when they draw a figure, ``layout``
-    (((rows, columns), (width, height) in inches)), and override what they need of
+    (((rows, columns), (width, height) in inches)) and ``caption``, and override what they need of
     ``measure``, ``combine`` and ``plot``.
     """
 
     label: str = ""
     numbers: tuple[PaperNumber, ...] = ()
     layout: tuple[tuple[int, int], tuple[float, float]] | None = None
+    #: what the figure shows, in LaTeX (the caption of reproduction.tex)
+    caption: str = ""
 
     def measure(self, sample: Sample, fitting: Fitting) -> tuple[dict[str, Estimate], Any]:
         """Estimates and the typed result at one volume fraction."""

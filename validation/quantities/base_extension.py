@@ -27,6 +27,11 @@ class BaseExtensionLaw(Quantity):
     of its exponential tail (bottom), at the reference Phi."""
 
     label = "fig8"
+    caption = (
+        "Base extension $b$ of linear bridges: densities conditional on $n=2,4,6$ and "
+        "overall (top); log density of $b/\\langle b\\rangle$ with the exponential-tail "
+        "fit (bottom)."
+    )
     layout = ((2, 1), (5, 7))
     numbers = (
         PaperNumber(

@@ -66,6 +66,9 @@ class LinearDiameter(Quantity):
     and the fractal dimension D_lin = 1 / nu_lin, at the reference Phi."""
 
     label = "figrlin"
+    caption = (
+        "Diameter $R_n$ of linear bridges against $n-1$ with the log-log fit (\\texttt{nudef})."
+    )
     layout = ((1, 1), (5, 4))
     numbers = (
         PaperNumber("nu_lin", "linear diameter exponent ν_lin (vs n - 1)", 0.66, figure="figrlin"),
@@ -111,6 +114,9 @@ class AllDiameter(Quantity):
     """figrall: R_n of all bridges against n, fitted for n > 5, at the reference Phi."""
 
     label = "figrall"
+    caption = (
+        "Diameter $R_n$ of all bridges against $n$; fit to $n>5$ (open symbols are not fitted)."
+    )
     layout = ((1, 1), (5, 4))
     numbers = (
         PaperNumber("nu_all", "all-bridge diameter exponent ν_all (n > 5)", 0.74, figure="figrall"),
@@ -153,6 +159,10 @@ class LinearExtents(Quantity):
     predicts Z_n ~ n^{1/2} for the vertical one, the paper's nu_lin = 0.66 the horizontal."""
 
     label = "figzed"
+    caption = (
+        "Beyond the paper: vertical and horizontal extents of linear bridges against "
+        "$n-1$, testing $Z_n\\sim n^{1/2}$ (\\texttt{zed}) against $n^{0.66}$."
+    )
     layout = ((1, 1), (5, 4))
     numbers = (
         PaperNumber(

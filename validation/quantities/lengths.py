@@ -69,6 +69,11 @@ class LinearLengths(Quantity):
     truncated geometric MLE (p_mle), at the reference Phi."""
 
     label = "figflin"
+    caption = (
+        "Length distribution $f_n$ of linear bridges (reference $\\Phi$), semi-log. "
+        "Lines: least squares on $\\log f_n$ (the paper's method) and the truncated "
+        "geometric maximum-likelihood law \\texttt{fexp}."
+    )
     layout = ((1, 1), (5, 4))
     numbers = (
         PaperNumber("p", "linear length law p (least squares)", 0.37, figure="figflin"),
@@ -169,6 +174,10 @@ class AllSizes(Quantity):
     """figfall: f_n of all bridges, log-log, every Phi; tau from the fits pooled over Phi."""
 
     label = "figfall"
+    caption = (
+        "Size distribution $f_n$ of all bridges, log-log, every $\\Phi$. Lines: log-log "
+        "least squares and the discrete power-law MLE (\\texttt{fpower})."
+    )
     layout = ((1, 1), (5, 4))
     numbers = (
         PaperNumber("tau", "all-bridge size exponent τ (least squares)", 2.00, figure="figfall"),

@@ -137,6 +137,11 @@ class AngleVariance(Quantity):
     stationary fit with the other map too."""
 
     label = "figvar"
+    caption = (
+        "$\\langle\\Theta^2\\rangle(n)$ (sin-corrected half-Gaussian $\\sigma^2$ per $n$) "
+        "for every $\\Phi$ with the common fit of \\texttt{Thvar} (stationary term and "
+        "full form) and the paper's curve."
+    )
     layout = ((1, 1), (5, 4))
     numbers = (
         PaperNumber(
@@ -300,6 +305,11 @@ class ThetaDistribution(Quantity):
     likelihood and by the paper's procedure (histogram / sin Theta, least squares)."""
 
     label = "figgauss"
+    caption = (
+        "Distribution of $\\Theta$ for linear bridges of size $n=4$ with the "
+        "$\\sin\\Theta$ Jacobian divided out, and the half-Gaussian of the fitted "
+        "$\\sigma^2$."
+    )
     layout = ((1, 1), (5, 4))
     numbers = (
         PaperNumber(
@@ -409,6 +419,10 @@ class NonlinearModel(Quantity):
     ``options.nonlinear``."""
 
     label = "fignonlin"
+    caption = (
+        "Beyond the paper: mean, variance and third central moment of $\\Theta(n)$ with "
+        "the nonlinear model ($b\\neq0$, exact moments) and the linear one ($b=0$)."
+    )
     layout = ((1, 3), (12, 3.5))
     numbers = (
         PaperNumber(
@@ -493,6 +507,10 @@ class Azimuth(Quantity):
     Rayleigh test; no bootstrap (the counting noise is the error)."""
 
     label = "figazimuth"
+    caption = (
+        "Deviation from flat of the azimuth of the main axis per 5-degree bin, with the "
+        "counting noise and the paper's 2\\,\\% band."
+    )
     layout = ((1, 1), (6, 3.5))
     numbers = (
         PaperNumber(

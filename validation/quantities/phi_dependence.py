@@ -15,6 +15,7 @@ class PhiDependence(Quantity):
     volume fraction; the paper's values dashed."""
 
     label = "figphi"
+    caption = "Beyond the paper: $p$, $\\sigma_{\\rm eq}^2$ and $a$ per volume fraction."
     layout = ((1, 3), (11, 3.5))
     shown = ((LINEAR_LENGTHS, "p"), (ANGLE_VARIANCE, "sigma_eq2"), (ANGLE_VARIANCE, "a"))
 
