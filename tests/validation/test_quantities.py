@@ -62,3 +62,14 @@ def test_figures_draw_the_paper_value_of_their_quantity(synthetic_analysis):
         assert ys == [quantities.paper_value("sigma_eq2")]
     finally:
         plt.close(fig)
+
+
+def test_every_figure_has_a_caption_for_latex_and_for_the_pdf_report():
+    from validation.paper import _plain
+
+    for q in quantities.QUANTITIES:
+        if q.layout is None:
+            continue
+        assert q.caption, q.label
+        plain = _plain(q.caption)
+        assert "\\" not in plain and "$" not in plain, (q.label, plain)

@@ -4,7 +4,10 @@ builds reproduction.tex. The quick preset runs behind the slow marker."""
 
 from __future__ import annotations
 
+import hashlib
 import json
+import re
+from pathlib import Path
 
 import pytest
 
@@ -43,6 +46,14 @@ def test_smoke_preset_writes_everything(smoke_out):
     assert 0.5 < res["phi"]["value"] < 0.65
     assert res["phi"]["role"] == "calibrated"
     assert len(list((smoke_out / "runs").glob("*.h5"))) == 2
+    # runs recorded relative to the output folder, with their SHA-256
+    runs = res["meta"]["runs"]
+    assert runs == sorted(f"runs/{p.name}" for p in (smoke_out / "runs").glob("*.h5"))
+    assert set(res["meta"]["run_sha256"]) == set(runs)
+    for r, digest in res["meta"]["run_sha256"].items():
+        assert hashlib.sha256((smoke_out / r).read_bytes()).hexdigest() == digest
+    assert str(smoke_out) not in (smoke_out / "results.md").read_text()
+    assert str(smoke_out) not in (smoke_out / "configs.csv").read_text()
 
 
 def test_existing_outputs_are_refused(smoke_out, capsys):
@@ -53,7 +64,7 @@ def test_existing_outputs_are_refused(smoke_out, capsys):
     assert (smoke_out / "results.json").read_bytes() == before
 
 
-def test_from_stored_runs(smoke_out, tmp_path):
+def test_from_stored_runs(smoke_out, tmp_path, capsys):
     runs = sorted(str(p) for p in (smoke_out / "runs").glob("*.h5"))
     out = tmp_path / "again"
     rc = main(
@@ -73,6 +84,20 @@ def test_from_stored_runs(smoke_out, tmp_path):
     )
     assert rc == 0
     res = _check_outputs(out, reduced=True, figs=False)  # N = 250 < 2000: reduced
+    # the summary: ours, the paper's value, n_sigma and the status beside each number
+    printed = capsys.readouterr().out
+    for k in report.SUMMARY_KEYS:
+        (line,) = [x for x in printed.splitlines() if x.split()[:1] == [k]]
+        r = res[k]
+        assert f"{r['value']:.4g}" in line and r["status"] in line, line
+        if r["paper"] is not None:
+            assert f"{r['paper']:.4g}" in line, line
+        if r["n_sigma"] is not None:
+            assert f"{r['n_sigma']:.2g}" in line, line
+    # runs outside the output folder: recorded relative to it
+    recorded = res["meta"]["runs"]
+    assert not any(r.startswith("/") for r in recorded)
+    assert [(out / r).resolve() for r in recorded] == [Path(r).resolve() for r in runs]
     assert not (out / "figflin.png").exists()
     # same runs, same bridges: the same measured Z and Phi
     ref = json.loads((smoke_out / "results.json").read_text())
@@ -91,6 +116,18 @@ def test_paper_from_results(smoke_out, tmp_path, capsys):
         assert f"{{{lab}.pdf}}" in tex
         assert (out / f"{lab}.pdf").exists()
     assert (out / "results.tex").exists()
+    # report.pdf exists without LaTeX: the table pages, then one page per figure
+    from validation.paper import table_pages
+
+    pdf = (out / "report.pdf").read_bytes()
+    assert pdf.startswith(b"%PDF")
+    n_pages = len(re.findall(rb"/Type\s*/Page(?![a-zA-Z])", pdf))
+    rows = sum(
+        1 for pn in report.PAPER_NUMBERS if pn.key in json.loads((out / "results.json").read_text())
+    )
+    assert table_pages(rows) == 2  # 28 rows, 16 per page
+    assert n_pages == table_pages(rows) + len(figures.FIGURES)
+    assert "report.pdf" in capsys.readouterr().out
     assert main(["paper", "--results", str(smoke_out), "--out", str(out)]) == 2
 
 
