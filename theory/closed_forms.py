@@ -46,7 +46,7 @@ __all__ = [
 
 ArrayLike = Any
 
-# Below this value of x = a s the two ratios in `Thvar` are evaluated from their Taylor
+# Below this value of x = a s the ratios in `Thvar` are evaluated from their Taylor
 # series (cancellation in x - 1 + e^{-x} costs ~eps/x relative accuracy in the direct form).
 _SERIES_X = 0.2
 # g1(x) = (x - 1 + e^{-x}) / x^2 = sum_k (-x)^k / (k+2)!; 13 terms: truncation
@@ -54,6 +54,16 @@ _SERIES_X = 0.2
 _G1_COEFFS = tuple((-1.0) ** k / math.factorial(k + 2) for k in range(13))
 # g2(x) = (1 - e^{-x}) / x = sum_k (-x)^k / (k+1)!
 _G2_COEFFS = tuple((-1.0) ** k / math.factorial(k + 1) for k in range(13))
+# h(x) = 2 g1(x) - g2(x)^2 = (2x - 3 + 4 e^{-x} - e^{-2x}) / x^2, the variance of the
+# integrated angle from a fixed start (no sigma_0 term); it vanishes like 2x/3, so
+# 2 g1 - g2^2 evaluated as a difference loses ~eps/x.  Series
+# h(x) = sum_{j>=1} (-1)^{j+1} (2^{j+2} - 4) x^j / (j+2)!  for x < _H_SERIES_X (30 terms:
+# 2^32 1.2^30 / 32! < 1e-23), direct 2 (x - u - u^2/2) / x^2 with u = -expm1(-x) above.
+_H_SERIES_X = 1.2
+_H_COEFFS = tuple(
+    0.0 if j == 0 else (-1.0) ** (j + 1) * (2.0 ** (j + 2) - 4.0) / math.factorial(j + 2)
+    for j in range(31)
+)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -111,21 +121,33 @@ def _poly(xp, coeffs: tuple[float, ...], x):
 
 
 def _g1(xp, x):
-    """(x - 1 + e^{-x}) / x^2, stable for all x >= 0 (limit 1/2 at x = 0)."""
+    """(x - 1 + e^{-x}) / x^2, stable for all x >= 0 (limit 1/2 at x = 0, 0 at x = inf)."""
     small = x < _SERIES_X
-    xs = xp.where(small, 1.0, x)  # double-where: no 0/0 in either branch (JAX grads)
+    big = xp.isinf(x)
+    xs = xp.where(small | big, 2.0, x)  # double-where: no 0/0 in either branch (JAX grads)
     direct = (xs + xp.expm1(-xs)) / (xs * xs)
     series = _poly(xp, _G1_COEFFS, xp.where(small, x, 0.0))
-    return xp.where(small, series, direct)
+    return xp.where(small, series, xp.where(big, 0.0, direct))
 
 
 def _g2(xp, x):
-    """(1 - e^{-x}) / x, stable for all x >= 0 (limit 1 at x = 0)."""
+    """(1 - e^{-x}) / x, stable for all x >= 0 (limit 1 at x = 0, 0 at x = inf)."""
     small = x < _SERIES_X
     xs = xp.where(small, 1.0, x)
     direct = -xp.expm1(-xs) / xs
     series = _poly(xp, _G2_COEFFS, xp.where(small, x, 0.0))
     return xp.where(small, series, direct)
+
+
+def _h(xp, x):
+    """2 g1(x) - g2(x)^2 = (2x - 3 + 4 e^{-x} - e^{-2x}) / x^2 without cancellation."""
+    small = x < _H_SERIES_X
+    big = xp.isinf(x)
+    xs = xp.where(small | big, 2.0, x)
+    u = -xp.expm1(-xs)
+    direct = 2.0 * (xs - u - 0.5 * u * u) / (xs * xs)
+    series = _poly(xp, _H_COEFFS, xp.where(small, x, 0.0))
+    return xp.where(small, series, xp.where(big, 0.0, direct))
 
 
 def _float(xp, x):
@@ -157,7 +179,14 @@ def link_angle_correlation(
     _check("sigma0_2", sigma0_2, nonneg=True)
     s = _float(xp, s)
     s2 = _float(xp, s2)
-    return sigma_eq2 * xp.exp(-a * xp.abs(s - s2)) + (sigma0_2 - sigma_eq2) * xp.exp(-a * (s + s2))
+    decay = xp.exp(-a * xp.abs(s - s2))
+    both = xp.exp(-a * (s + s2))
+    # sigma_0^2 >= sigma_eq^2: a sum of non-negative terms, evaluated as printed.  Below,
+    # the printed form cancels (sigma_eq^2 (e^{-a|s-s'|} - e^{-a(s+s')}) at small a s); it
+    # equals sigma_eq^2 e^{-a|s-s'|} (1 - e^{-2a min(s,s')}) + sigma_0^2 e^{-a(s+s')}.
+    printed = sigma_eq2 * decay + (sigma0_2 - sigma_eq2) * both
+    positive = sigma_eq2 * decay * -xp.expm1(-2.0 * a * xp.minimum(s, s2)) + sigma0_2 * both
+    return xp.where(sigma0_2 >= sigma_eq2, printed, positive)
 
 
 def link_angle_variance(s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: float) -> ArrayLike:
@@ -173,7 +202,11 @@ def link_angle_variance(s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: f
     _check("sigma_eq2", sigma_eq2, nonneg=True)
     _check("sigma0_2", sigma0_2, nonneg=True)
     s = _float(xp, s)
-    return sigma_eq2 + (sigma0_2 - sigma_eq2) * xp.exp(-2.0 * a * s)
+    # as in `link_angle_correlation`: the printed form where it adds non-negative terms,
+    # sigma_eq^2 (1 - e^{-2as}) + sigma_0^2 e^{-2as} (expm1, no cancellation) otherwise.
+    printed = sigma_eq2 + (sigma0_2 - sigma_eq2) * xp.exp(-2.0 * a * s)
+    positive = sigma_eq2 * -xp.expm1(-2.0 * a * s) + sigma0_2 * xp.exp(-2.0 * a * s)
+    return xp.where(sigma0_2 >= sigma_eq2, printed, positive)
 
 
 def mean_angle_variance(s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: float) -> ArrayLike:
@@ -182,9 +215,12 @@ def mean_angle_variance(s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: f
     <Theta^2>(s) = 2 sigma_eq^2 (a s - 1 + e^{-a s}) / (a s)^2
                    + (sigma_0^2 - sigma_eq^2) (1 - e^{-a s})^2 / (a s)^2.
 
-    At s = 0 this returns the limit sigma_0^2 (Theta(0) = theta_0).  For a s < 0.2 both
-    ratios are evaluated from their Taylor series, so the result keeps full float64
-    relative accuracy down to a s ~ 1e-300 (the direct form loses ~eps/(a s)).
+    At s = 0 this returns the limit sigma_0^2 (Theta(0) = theta_0), at s = inf the limit
+    0.  The ratios are evaluated from their Taylor series at small a s, and for
+    sigma_0^2 < sigma_eq^2 the formula is regrouped into non-negative terms
+    (sigma_0^2 g2^2 + sigma_eq^2 (2 g1 - g2^2), the bracket from its own series), so the
+    result keeps float64 relative accuracy (a few ulp) for every a s in [0, inf] and
+    every sigma_0^2 >= 0 (the printed form loses ~eps/(a s) when sigma_0^2 << sigma_eq^2).
 
     **Arguments:** as `link_angle_correlation`.
     """
@@ -195,7 +231,12 @@ def mean_angle_variance(s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: f
     _check("sigma0_2", sigma0_2, nonneg=True)
     x = a * _float(xp, s)
     g2 = _g2(xp, x)
-    return 2.0 * sigma_eq2 * _g1(xp, x) + (sigma0_2 - sigma_eq2) * g2 * g2
+    # sigma_0^2 >= sigma_eq^2: the printed form adds non-negative terms.  Otherwise it
+    # cancels (2 g1 - g2^2 -> 0 like 2 a s / 3); the same quantity is then
+    # sigma_0^2 g2^2 + sigma_eq^2 h with h = 2 g1 - g2^2 evaluated without cancellation.
+    printed = 2.0 * sigma_eq2 * _g1(xp, x) + (sigma0_2 - sigma_eq2) * g2 * g2
+    positive = sigma0_2 * g2 * g2 + sigma_eq2 * _h(xp, x)
+    return xp.where(sigma0_2 >= sigma_eq2, printed, positive)
 
 
 def mean_angle_variance_stationary(s: ArrayLike, *, a: float, sigma_eq2: float) -> ArrayLike:

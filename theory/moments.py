@@ -19,12 +19,18 @@ triangular (eigenvalues -(a i + c j)): the linear ODE has the exact solution
 m(s) = exp(A s) m(0), which is what `nonlinear_moments` evaluates (there is no need for a
 generic closed form, which would be singular at resonances such as a = 2c).
 
-Numerics.  Central moments are formed from raw moments of theta' = theta - mu and
-I' = I - mu s (the same kind of closed system, with an extra constant drift -a mu), for
-mu = 0 and for the stationary mean mu = -b Delta_2^2/(a c), taking per s the shift nearer
-to the mean: this keeps the cancellation in m3 - 3 m1 m2 + 2 m1^3 small both for short
-bridges (mean ~ 0) and long ones (mean -> mu; without the shift the raw moments of I
-grow like (mu s)^3).  The
+Numerics.  Given phi, theta and I are linear in (theta_0, W_1): theta = e^{-as} theta_0 +
+(OU noise) + F with the forcing F = -b int_0^s e^{-a(s-u)} phi(u)^2 du, independent of
+the Gaussian part (likewise I).  So the variances are the linear ones (`thcor` at s = s',
+`Thvar`, from `theory.closed_forms`) plus Var F, and the mean and third cumulant are
+those of F; the hierarchy is propagated for F alone (Delta_1 = 0, theta_0 = 0), which
+keeps the third moments accurate at small s (m3 ~ s^3 would otherwise be formed from
+E[theta^3] ~ 3 sigma_0^2 E[F] ~ s).  Central moments of F are formed from raw moments
+of theta' = theta - mu and I' = I - mu s (the same kind of closed system, with an extra
+constant drift -a mu), for mu = 0 and for the stationary mean mu = -b Delta_2^2/(a c),
+taking per s the shift nearer to the mean: this keeps the cancellation in
+m3 - 3 m1 m2 + 2 m1^3 small both for short bridges (mean ~ 0) and long ones (mean -> mu;
+without the shift the raw moments of I grow like (mu s)^3).  The
 matrix is balanced (`scipy.linalg.matrix_balance`) and exp(A s) m(0) is evaluated as
 exp(A r) [Taylor series on vectors, relative accuracy even for s -> 0] followed by the
 binary powers exp(A 2^k h) for the integer part s = n h + r: a few matrix-matrix products
@@ -41,6 +47,8 @@ from typing import Any
 
 import numpy as np
 import sympy as sp
+
+from .closed_forms import link_angle_variance, mean_angle_variance
 
 __all__ = [
     "NonlinearMoments",
@@ -301,9 +309,10 @@ def nonlinear_moments(
     sp_ = np.where(pos, sf, 1.0)
 
     def central(mu_: float):
-        """Mean, variance, third central moment of theta and Theta with shift mu_."""
-        A = np.asarray(A_fn(a_, b_, c_, d1, d2, mu_), dtype=float)
-        th0 = _gaussian_raw_moments(-mu_, sigma0_2, max_i)  # theta'_0 = theta_0 - mu
+        """Mean, variance, third central moment of the forcing parts F, F_I / s, shift mu_."""
+        # delta1 = 0 and theta_0 = 0: the hierarchy of the forcing part alone
+        A = np.asarray(A_fn(a_, b_, c_, 0.0, d2, mu_), dtype=float)
+        th0 = _gaussian_raw_moments(-mu_, 0.0, max_i)  # theta'_0 = 0 - mu
         x0 = np.array([th0[i] * ph0[j] if k == 0 else 0.0 for i, j, k in monomials])
         X = _propagate(A, x0, sf)
         t1, t2, t3 = (X[idx[(n, 0, 0)]] for n in (1, 2, 3))
@@ -313,6 +322,11 @@ def nonlinear_moments(
             (J1 + mu_, J2 - J1**2, J3 - 3 * J1 * J2 + 2 * J1**3),
         )
 
+    # theta is linear in (theta_0, W_1) given phi: theta = e^{-as} theta_0 + (OU noise) + F
+    # with the forcing F = -b int e^{-a(s-u)} phi(u)^2 du independent of the Gaussian part
+    # (likewise I).  Mean and third cumulant are those of F, the variance is the linear
+    # one (`thcor` at s = s', `Thvar`) plus Var F.  Forming the central moments of F alone
+    # avoids the cancellation of E[theta^3] ~ 3 sigma_0^2 E[F] ~ s against m3 ~ s^3.
     # Central moments from raw ones cancel like |mean - shift|^3 / m3: take, per s and per
     # variable, the shift (0 or the stationary mean) nearer to the mean at that s -- 0 for
     # short bridges (theta_0 has mean 0), mu_st for long ones.
@@ -323,10 +337,12 @@ def nonlinear_moments(
         theta_stats = tuple(np.where(use, x, y) for x, y in zip(theta_st, theta_stats, strict=True))
         use = np.abs(Theta_st[0] - mu_st) < np.abs(Theta_stats[0])
         Theta_stats = tuple(np.where(use, x, y) for x, y in zip(Theta_st, Theta_stats, strict=True))
+    lin = {"a": a_, "sigma_eq2": d1 * d1 / a_, "sigma0_2": sigma0_2}
     theta_mean, theta_var, theta_m3 = theta_stats
+    theta_var = link_angle_variance(sf, **lin) + theta_var
     # s = 0: theta(0) = Theta(0) = theta_0 ~ N(0, sigma0_2), exactly
     Theta_mean = np.where(pos, Theta_stats[0], 0.0)
-    Theta_var = np.where(pos, Theta_stats[1], sigma0_2)
+    Theta_var = np.where(pos, mean_angle_variance(sf, **lin) + Theta_stats[1], sigma0_2)
     Theta_m3 = np.where(pos, Theta_stats[2], 0.0)
     theta_mean = np.where(pos, theta_mean, 0.0)
     theta_var = np.where(pos, theta_var, sigma0_2)

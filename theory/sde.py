@@ -39,9 +39,10 @@ Two engines, same parameters, same output (`SDEPaths`):
   grid points, so nothing is interpolated), `UnsafeBrownianPath` with
   `SpaceTimeLevyArea` and `adjoint=ForwardMode()` (diffrax 0.7.2 requires both), the
   whole chunk as one batched state (3, n) rather than a vmap over paths (measured faster,
-  see benchmarks/bench_sde.py).  JAX is imported lazily, and
-  `jax.config.update("jax_enable_x64", True)` is set before any array is created: the
-  engine always runs in float64.  diffrax issue #733: `UnsafeBrownianPath` keys its
+  see benchmarks/bench_sde.py).  JAX is imported lazily, and the engine runs inside
+  `jax.enable_x64(True)` (a scoped, thread-local setting): it always computes in float64
+  and leaves the user's global `jax_enable_x64` as it was.  diffrax issue #733:
+  `UnsafeBrownianPath` keys its
   increments on float32 bit patterns of the step end points; steps that are equal in
   float32 would then reuse noise, so this engine refuses dt < 2^-16 * max(s).
 
@@ -53,6 +54,7 @@ only on request), with a tqdm progress bar.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -66,6 +68,12 @@ from .params import ModelParams
 __all__ = ["SDEPaths", "simulate_paths"]
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(32)
+# Below this c h the OU-bridge weights use sinh ratios as printed (and keep their bits);
+# above, an exponential form that cannot overflow.
+_SINH_SAFE = 20.0
+# Most steps one path may take (b != 0): beyond this a step count from a tiny dt would
+# take hours per path, and near 2^63 it no longer fits the kernel's int64 counters.
+MAX_STEPS_PER_PATH = 2**32
 
 
 # ---------------------------------------------------------------------------------------------
@@ -128,7 +136,15 @@ def _interval_steps(s: np.ndarray, dt: float, exact_linear: bool) -> tuple[np.nd
     if exact_linear:
         n = (lengths > 0).astype(np.int64)
     else:
-        n = np.ceil(lengths / dt * (1.0 - 1e-12)).astype(np.int64)
+        nf = np.ceil(lengths / dt * (1.0 - 1e-12))
+        total = float(np.sum(nf))
+        if not total <= MAX_STEPS_PER_PATH:
+            raise ValueError(
+                f"simulate_paths: dt={dt!r} needs {total:.3g} steps per path for s up to "
+                f"{float(s[-1])!r}, more than the limit {MAX_STEPS_PER_PATH} "
+                "(choose a larger dt)"
+            )
+        n = nf.astype(np.int64)
         n[lengths > 0] = np.maximum(n[lengths > 0], 1)
     h = np.where(n > 0, lengths / np.maximum(n, 1), 0.0)
     return n, h
@@ -165,8 +181,15 @@ def _forcing_weights(a: float, c: float, d2: float, h: float) -> np.ndarray:
     u = 0.5 * h * (_GL_NODES + 1.0)
     wq = 0.5 * h * _GL_WEIGHTS
     ch = c * h
-    A = np.sinh(c * (h - u)) / np.sinh(ch)
-    B = np.sinh(c * u) / np.sinh(ch)
+    if ch < _SINH_SAFE:
+        A = np.sinh(c * (h - u)) / np.sinh(ch)
+        B = np.sinh(c * u) / np.sinh(ch)
+    else:
+        # sinh overflows for c h > ~710 (inf / inf = NaN): the same ratios as
+        # e^{-cu} (1 - e^{-2c(h-u)}) / (1 - e^{-2ch}), which cannot overflow
+        den = np.expm1(-2 * ch)
+        A = np.exp(-c * u) * np.expm1(-2 * c * (h - u)) / den
+        B = np.exp(-c * (h - u)) * np.expm1(-2 * c * u) / den
     v = (d2 * d2 / c) * np.expm1(-2 * c * u) * np.expm1(-2 * c * (h - u)) / (-np.expm1(-2 * ch))
     k_theta = np.exp(-a * (h - u))
     k_int = -np.expm1(-a * (h - u)) / a
@@ -315,6 +338,15 @@ def _get_kernels() -> dict[str, Any]:
     return _KERNELS
 
 
+def _is_positive_int(x: object) -> bool:
+    """An integer >= 1: Python or numpy integers, or integral reals such as 1e7."""
+    if isinstance(x, bool):
+        return False
+    if isinstance(x, numbers.Integral):
+        return int(x) >= 1
+    return isinstance(x, numbers.Real) and math.isfinite(x) and x >= 1 and int(x) == x
+
+
 def _available_cpus() -> int:
     """CPUs this process may run on (affinity mask where available, else cpu_count)."""
     try:
@@ -434,12 +466,24 @@ def _fast_paired_levels(
 # ---------------------------------------------------------------------------------------------
 
 
-def _jax():
-    """Import JAX with float64 enabled (must happen before any JAX array is created)."""
+def _float64_scope():
+    """A context in which JAX computes in float64, restoring the caller's setting after.
+
+    `jax.enable_x64(True)` is thread-local and scoped: the user's global
+    `jax_enable_x64` is left as it was (the engine's jitted functions are traced and run
+    inside the scope, so they are float64 whatever the global setting).
+    """
     import jax
 
-    jax.config.update("jax_enable_x64", True)
-    import diffrax
+    return jax.enable_x64(True)
+
+
+def _jax():
+    """Import JAX and diffrax (first import inside the float64 scope, see `_float64_scope`)."""
+    import jax
+
+    with _float64_scope():
+        import diffrax
     import jax.numpy as jnp
     import jax.random as jr
 
@@ -549,6 +593,15 @@ def _diffrax_solver_fn(
 def _run_diffrax(
     p, s, n_paths, seed, dt, return_theta, return_phi, chunk_size, progress, solver, batch
 ):
+    with _float64_scope():
+        return _run_diffrax_x64(
+            p, s, n_paths, seed, dt, return_theta, return_phi, chunk_size, progress, solver, batch
+        )
+
+
+def _run_diffrax_x64(
+    p, s, n_paths, seed, dt, return_theta, return_phi, chunk_size, progress, solver, batch
+):
     jax, jnp, jr, diffrax, _ = _jax()
     if solver not in ("shark", "sra1"):
         raise ValueError(f"simulate_paths: solver must be 'shark' or 'sra1', got {solver!r}")
@@ -600,6 +653,11 @@ def _diffrax_linear_step_map(p: ModelParams, h: float, solver: str = "shark"):
     """
     if p.b != 0.0:
         raise ValueError("_diffrax_linear_step_map: needs b = 0 (linear model)")
+    with _float64_scope():
+        return _diffrax_linear_step_map_x64(p, h, solver)
+
+
+def _diffrax_linear_step_map_x64(p: ModelParams, h: float, solver: str):
     jax, jnp, _, diffrax, _ = _jax()
 
     class _FixedIncrements(diffrax.AbstractBrownianPath):
@@ -719,22 +777,24 @@ def simulate_paths(
             f"simulate_paths: params must be a ModelParams, got {type(params).__name__}"
         )
     s_arr = _check_s(s)
-    if isinstance(n_paths, bool) or int(n_paths) != n_paths or n_paths < 1:
+    if not _is_positive_int(n_paths):
         raise ValueError(f"simulate_paths: n_paths must be a positive integer, got {n_paths!r}")
     n_paths = int(n_paths)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(f"simulate_paths: seed must be a non-negative integer, got {seed!r}")
-    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-        raise ValueError(f"simulate_paths: dt must be a finite number > 0, got {dt!r}")
-    if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
+    if not (
+        isinstance(dt, numbers.Real) and not isinstance(dt, bool) and math.isfinite(dt) and dt > 0
+    ):
+        raise ValueError(f"simulate_paths: dt must be a finite real number > 0, got {dt!r}")
+    if chunk_size is not None and not _is_positive_int(chunk_size):
         raise ValueError(
             f"simulate_paths: chunk_size must be a positive integer, got {chunk_size!r}"
         )
+    if workers is not None and not _is_positive_int(workers):
+        raise ValueError(f"simulate_paths: workers must be an integer >= 1, got {workers!r}")
     if method == "fast":
         cs = int(chunk_size or 2**16)
-        w = int(workers or _available_cpus())
-        if w < 1:
-            raise ValueError(f"simulate_paths: workers must be >= 1, got {workers!r}")
+        w = int(workers) if workers is not None else _available_cpus()
         Th, th, ph, meta = _run_fast(
             params, s_arr, n_paths, int(seed), float(dt), return_theta, return_phi, cs, progress, w
         )

@@ -230,3 +230,57 @@ def test_jax_traceable_and_differentiable():
     ):
         assert isinstance(out, jax.Array)
         np.testing.assert_allclose(np.asarray(out), ref, rtol=1e-15)
+
+
+# ---------------------------------------------------------------------------------------
+# Relative accuracy when sigma_0^2 << sigma_eq^2 at small a s.  The printed forms cancel
+# there (relative error ~eps/(a s), 0.0 at a s = 1e-17).  Reference: the same formulas in
+# mpmath at 120 digits (enough for the cancellation 2x - 3 + 4e^{-x} - e^{-2x} ~ 2x^3/3 at
+# x = 1e-17), the parameters as exact binary floats.  Budget: a handful of float64
+# operations at <= 0.5 ulp each, the series/expm1 evaluations at ~1 ulp, and the rounding
+# of x = a s (|d ln f / d ln x| <= 2): 4 ulp = 4 * 2.2e-16 relative.  The exponentials
+# of `thcor` are conditioned by their argument y = a (s + s'), which float64 carries with
+# a relative rounding of ~1 ulp: their budget is 4 ulp * (1 + y).
+_ULP = np.finfo(float).eps
+_X_ACC = np.concatenate([[1e-17, 1e-14, 1e-11, 1e-8], np.geomspace(1e-6, 1e3, 181)])
+_RATIOS = (0.0, 1e-8, 1.0, 10.0)
+
+
+def _mp_thvar(x, a, seq, s0):
+    x, a, seq, s0 = (mpmath.mpf(v) for v in (x, a, seq, s0))
+    y = a * x
+    e = mpmath.exp(-y)
+    return float(2 * seq * (y - 1 + e) / y**2 + (s0 - seq) * (1 - e) ** 2 / y**2)
+
+
+def _mp_thcor(x, x2, a, seq, s0):
+    x, x2, a, seq, s0 = (mpmath.mpf(v) for v in (x, x2, a, seq, s0))
+    return float(seq * mpmath.exp(-a * abs(x - x2)) + (s0 - seq) * mpmath.exp(-a * (x + x2)))
+
+
+@pytest.mark.parametrize("ratio", _RATIOS)
+@pytest.mark.parametrize("a", [1.0, 0.55])
+def test_thvar_thcor_relative_accuracy_small_sigma0(ratio, a):
+    seq = 0.093
+    s0 = ratio * seq
+    s = _X_ACC / a
+    s2 = 0.7 * s
+    with mpmath.workdps(120):
+        ref_var = np.array([_mp_thvar(x, a, seq, s0) for x in s])
+        ref_link = np.array([_mp_thcor(x, x, a, seq, s0) for x in s])
+        ref_cor = np.array([_mp_thcor(x, y, a, seq, s0) for x, y in zip(s, s2, strict=True)])
+    kw = dict(a=a, sigma_eq2=seq, sigma0_2=s0)
+    for got, ref, cond in (
+        (theory.mean_angle_variance(s, **kw), ref_var, 1.0),
+        (theory.link_angle_variance(s, **kw), ref_link, 1.0 + 2 * a * s),
+        (theory.link_angle_correlation(s, s2, **kw), ref_cor, 1.0 + a * (s + s2)),
+    ):
+        rel = np.abs(got - ref) / np.abs(ref)
+        assert np.all(rel <= 4 * _ULP * cond), np.max(rel / cond) / _ULP
+
+
+def test_mean_angle_variance_limits_at_zero_and_infinity():
+    kw = dict(a=0.55, sigma_eq2=0.093, sigma0_2=0.02)
+    out = theory.mean_angle_variance(np.array([0.0, np.inf]), **kw)
+    assert out[0] == 0.02 and out[1] == 0.0
+    assert theory.mean_angle_variance_stationary(np.inf, a=0.55, sigma_eq2=0.093) == 0.0

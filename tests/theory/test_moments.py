@@ -290,3 +290,57 @@ def test_against_multiprecision_matrix_exponential(params):
             np.testing.assert_array_less(err, 1e-12 * sd[var] ** 3, err_msg=key)
         else:
             np.testing.assert_allclose(getattr(m, key), val, rtol=1e-12, atol=0, err_msg=key)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        dict(a=0.55, b=1.0, c=1.0, delta1=0.2262, delta2=0.3, sigma0_2=0.05),
+        dict(a=1.0, b=-0.4, c=0.5, delta1=0.2, delta2=0.6, sigma0_2=0.3, phi0_var=0.1),
+    ],
+)
+def test_third_moments_relative_accuracy_at_small_s(params):
+    """Every moment to relative round-off for s from 1e-8 to 50, m3 included.
+
+    m3 of theta and Theta vanishes like s^3 while E[theta^3] ~ 3 sigma_0^2 E[theta] ~ s:
+    formed from raw moments it would lose ~eps/s^2 (relative error 2e-4 at s = 1e-6, the
+    wrong sign at 1e-8).  Reference: the full hierarchy in unshifted variables propagated
+    by an 80-digit mpmath matrix exponential, central moments formed at 80 digits (the
+    cancellation costs <= 2 x 16 digits at s = 1e-8).  Budget: float64 round-off of the
+    propagation (~40 products of a 30 x 30 matrix at s = 50, measured <= 3e-15): rtol 2e-14.
+    """
+    mpmath = pytest.importorskip("mpmath")
+    monomials, A = mo.moment_equations()
+    keys = (mo.a, mo.b, mo.c, mo.delta1, mo.delta2, mo.mu)
+    f = sp.lambdify(keys, A, "mpmath")
+    phi0_var = params.get("phi0_var") or params["delta2"] ** 2 / params["c"]
+    s_vals = [1e-8, 1e-6, 1e-4, 1e-2, 1.0, 10.0, 50.0]
+    names = ("theta_mean", "theta_var", "theta_m3", "Theta_mean", "Theta_var", "Theta_m3")
+    ref = {k: [] for k in names}
+    with mpmath.workdps(80):
+        pv = [mpmath.mpf(params[k]) for k in ("a", "b", "c", "delta1", "delta2")]
+        M = mpmath.matrix(f(*pv, 0))
+
+        def gauss(var, n):
+            m = [mpmath.mpf(1), mpmath.mpf(0)]
+            for k in range(2, n + 1):
+                m.append((k - 1) * mpmath.mpf(var) * m[-2])
+            return m
+
+        th, ph = gauss(params["sigma0_2"], 6), gauss(phi0_var, 12)
+        x0 = mpmath.matrix([th[i] * ph[j] if k == 0 else 0 for i, j, k in monomials])
+        idx = {m: n for n, m in enumerate(monomials)}
+        for s in s_vals:
+            X = mpmath.expm(M * mpmath.mpf(s)) * x0
+            t1, t2, t3 = (X[idx[(n, 0, 0)]] for n in (1, 2, 3))
+            j1, j2, j3 = (X[idx[(0, 0, n)]] / mpmath.mpf(s) ** n for n in (1, 2, 3))
+            for k, v in zip(
+                names,
+                (t1, t2 - t1**2, t3 - 3 * t1 * t2 + 2 * t1**3)
+                + (j1, j2 - j1**2, j3 - 3 * j1 * j2 + 2 * j1**3),
+                strict=True,
+            ):
+                ref[k].append(float(v))
+    m = theory.nonlinear_moments(np.array(s_vals), **params)
+    for k in names:
+        np.testing.assert_allclose(getattr(m, k), ref[k], rtol=2e-14, atol=0, err_msg=k)

@@ -106,6 +106,10 @@ def test_params_validation_names_parameter(name, value):
         (dict(method="rk4"), "method"),
         (dict(seed=-1), "seed"),
         (dict(chunk_size=0), "chunk_size"),
+        (dict(workers=0), "workers"),
+        (dict(workers=1.5), "workers"),
+        (dict(dt=True), "dt"),
+        (dict(dt="0.1"), "dt"),
     ],
 )
 def test_simulate_paths_rejects_bad_input(kw, match):
@@ -301,3 +305,82 @@ def test_fast_ten_million_paths_bounded_memory():
     m = sample_moments(res.Theta)
     exact = float(mean_angle_variance(2.0, a=p.a, sigma_eq2=p.sigma_eq2, sigma0_2=0.0))
     assert abs(m["var"][0] - exact) < Z * m["var_se"][0]
+
+
+# ------------------------------------------------------------------ inputs and guards
+
+
+def test_numpy_scalars_accepted_and_same_as_python_numbers():
+    """dt as np.float32 and counts as np.int64 are numbers like any other (numbers.Real,
+    numbers.Integral): same result as the equal Python values, bit for bit."""
+    p = ModelParams(b=0.7, **{k: v for k, v in PAPER.items() if k != "b"}, sigma0_2=0.05)
+    ref = simulate_paths(
+        p, [1.0, 2.0], 300, seed=4, dt=float(np.float32(0.1)), chunk_size=100, workers=1
+    )
+    got = simulate_paths(
+        p,
+        [1.0, 2.0],
+        np.int64(300),
+        seed=np.int64(4),
+        dt=np.float32(0.1),
+        chunk_size=np.int64(100),
+        workers=np.int64(1),
+    )
+    assert np.array_equal(got.Theta, ref.Theta)
+
+
+def test_fast_refuses_step_count_overflow():
+    """dt = 1e-30 at s = 10 would be 1e31 steps (int64 overflow, formerly one step of
+    h = 10 run silently): refused, naming dt."""
+    p = ModelParams(b=1.0, **{k: v for k, v in PAPER.items() if k != "b"}, sigma0_2=0.05)
+    with pytest.raises(ValueError, match="dt=1e-30"):
+        simulate_paths(p, [10.0], 1000, seed=0, dt=1e-30)
+    # b = 0 takes exact transitions between requested s: dt plays no role
+    p0 = ModelParams(sigma0_2=0.05, **PAPER)
+    assert np.all(np.isfinite(simulate_paths(p0, [10.0], 100, seed=0, dt=1e-30).Theta))
+
+
+def test_fast_huge_phi_steps_finite_and_mean_exact():
+    """c dt = 800 > 710 overflowed sinh (NaN for every path).  The OU-bridge weights in
+    exponential form stay finite, and the engine's means are exact for any dt: the
+    ensemble mean of Theta(s) agrees with theory.nonlinear_moments (z-test, Z = 3)."""
+    p = ModelParams(a=0.55, b=1.0, c=1.0, delta1=0.2262, delta2=0.3, sigma0_2=0.05)
+    s = np.array([800.0, 1600.0])
+    res = simulate_paths(p, s, 20_000, seed=2, dt=800.0, progress=False)
+    assert np.all(np.isfinite(res.Theta))
+    m = sample_moments(res.Theta)
+    ex = nonlinear_moments(s, **p.moment_kwargs())
+    assert np.all(np.abs(m["mean"] - ex.Theta_mean) < z_family(len(s)) * m["mean_se"])
+    # the check has power: the mean is far from the b = 0 value 0
+    assert np.all(np.abs(ex.Theta_mean) > 20 * m["mean_se"])
+
+
+def test_diffrax_leaves_global_x64_setting_alone():
+    """The diffrax engine computes in float64 inside a scoped `jax.enable_x64`; in a fresh
+    interpreter the global `jax_enable_x64` is the same before and after a run."""
+    import subprocess
+    import sys
+
+    code = (
+        "import jax, numpy as np\n"
+        "from theory import ModelParams, simulate_paths\n"
+        "before = bool(jax.config.jax_enable_x64)\n"
+        "p = ModelParams(a=0.55, b=0.5, c=1.0, delta1=0.2, delta2=0.3, sigma0_2=0.05)\n"
+        "r = simulate_paths(p, [1.0], 64, seed=0, method='diffrax', dt=0.1, progress=False)\n"
+        "assert r.Theta.dtype == np.float64 and np.all(np.isfinite(r.Theta))\n"
+        "after = bool(jax.config.jax_enable_x64)\n"
+        "import jax.numpy as jnp\n"
+        "print(before, after, jnp.zeros(1).dtype)\n"
+    )
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}  # conftest sets it
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+        env=env,
+    )
+    assert out.stdout.split() == ["False", "False", "float32"], out.stdout + out.stderr
