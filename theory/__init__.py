@@ -1,7 +1,12 @@
 """bridgestat.theory: the stochastic model of bridge orientation (Mehta, Barker & Luck 2004).
 
 Public API (explicit re-exports only; see each module for the equation it implements).
+`import theory` loads numpy and the package's own modules only: sympy (symbolic
+derivations, the moment hierarchy), scipy and JAX/numba (SDE engines) are imported by the
+functions that use them.  The symbolic derivations are re-exported lazily for that reason.
 """
+
+from typing import TYPE_CHECKING, Any
 
 # isort: split
 # --- closed forms, symbolic derivations, exact moments ---
@@ -22,9 +27,6 @@ from .moments import moment_equations as moment_equations
 from .moments import nonlinear_moments as nonlinear_moments
 from .moments import nonlinear_stationary as nonlinear_stationary
 from .moments import stationary_moments_symbolic as stationary_moments_symbolic
-from .symbolic import check_derivations as check_derivations
-from .symbolic import derivations as derivations
-from .symbolic import printed_forms as printed_forms
 
 # isort: split
 # --- SDE integration and predicted distributions ---
@@ -41,3 +43,26 @@ from .distributions import sin_half_gaussian_pdf as sin_half_gaussian_pdf
 from .params import ModelParams as ModelParams
 from .sde import SDEPaths as SDEPaths
 from .sde import simulate_paths as simulate_paths
+
+# isort: split
+# --- lazily re-exported (sympy) ---
+if TYPE_CHECKING:  # re-exported lazily (sympy): see __getattr__
+    from .symbolic import check_derivations as check_derivations
+    from .symbolic import derivations as derivations
+    from .symbolic import printed_forms as printed_forms
+
+_LAZY = {"check_derivations": "symbolic", "derivations": "symbolic", "printed_forms": "symbolic"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

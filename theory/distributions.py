@@ -27,13 +27,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import integrate, optimize, stats
 
 from .closed_forms import length_density as length_density
 from .closed_forms import length_distribution as length_distribution
 from .closed_forms import mean_angle_variance
 from .closed_forms import survival as survival
-from .moments import nonlinear_moments
 from .params import ModelParams
 
 __all__ = [
@@ -112,6 +110,8 @@ class ThetaDistribution:
         if self.samples is None:
             raise ValueError("ThetaDistribution.pdf: no ensemble samples for b != 0")
         if self._kde is None:  # built once, on first use (frozen: set via object.__setattr__)
+            from scipy import stats
+
             object.__setattr__(self, "_kde", stats.gaussian_kde(self.samples, self.bw_method))
         return self._kde(x.ravel()).reshape(x.shape)
 
@@ -154,6 +154,8 @@ def predicted_theta_distributions(
             ThetaDistribution(float(sk), 0.0, float(v), 0.0, True)
             for sk, v in zip(s_arr, var, strict=True)
         ]
+    from .moments import nonlinear_moments
+
     mom = nonlinear_moments(s_arr, **params.moment_kwargs())
     if samples is None:
         from .sde import simulate_paths
@@ -207,6 +209,8 @@ def sin_half_gaussian_norm(sigma: float, *, upper: float = HALF_PI) -> float:
     """Z(sigma) = int_0^upper sin(t) exp(-t^2 / (2 sigma^2)) dt (`figgauss`), by quad."""
     sigma = _check_sigma(sigma)
     upper = _check_upper(upper)
+    from scipy import integrate
+
     val, _ = integrate.quad(
         lambda t: math.sin(t) * math.exp(-0.5 * t * t / sigma**2),
         0.0,
@@ -237,6 +241,8 @@ def sin_half_gaussian_cdf(
     """CDF of `sin_half_gaussian_pdf` (quad per point; for tests and KS statistics)."""
     z = sin_half_gaussian_norm(sigma, upper=upper)
     t = np.clip(np.asarray(theta, dtype=np.float64), 0.0, upper)
+    from scipy import integrate
+
     f = np.vectorize(
         lambda x: integrate.quad(
             lambda u: math.sin(u) * math.exp(-0.5 * u * u / sigma**2), 0.0, x, epsrel=1e-12
@@ -318,6 +324,8 @@ def fit_sin_half_gaussian_mle(theta: np.ndarray, *, upper: float = HALF_PI) -> S
         return sum_t2 / (2 * sig * sig) + n * math.log(sin_half_gaussian_norm(sig, upper=upper))
 
     rms = math.sqrt(sum_t2 / n)
+    from scipy import optimize
+
     res = optimize.minimize_scalar(
         nll, bounds=(0.05 * rms, 20 * rms + 1.0), method="bounded", options={"xatol": 1e-10 * rms}
     )

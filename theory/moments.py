@@ -42,11 +42,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cache
 from typing import Any
 
 import numpy as np
-import sympy as sp
 
 from .closed_forms import link_angle_variance, mean_angle_variance
 
@@ -59,85 +57,42 @@ __all__ = [
     "stationary_moments_symbolic",
 ]
 
-# symbols of the model (all positive except the coupling b, which may have either sign)
-a, c, delta1, delta2 = sp.symbols("a c Delta_1 Delta_2", positive=True)
-b = sp.Symbol("b", real=True)
-mu = sp.Symbol("mu", real=True)  # shift of theta (numerically: the stationary mean)
-theta, phi, I = sp.symbols("theta phi I", real=True)
 
-#: the moments the public functions return: theta', theta'^2, theta'^3, I', I'^2, I'^3
-TARGETS: tuple[tuple[int, int, int], ...] = (
-    (1, 0, 0),
-    (2, 0, 0),
-    (3, 0, 0),
-    (0, 0, 1),
-    (0, 0, 2),
-    (0, 0, 3),
+# The symbolic hierarchy lives in `theory.hierarchy` (sympy, imported on first use).  Its
+# symbols and helpers stay reachable as attributes of this module.
+_HIERARCHY_NAMES = frozenset(
+    ("a", "b", "c", "delta1", "delta2", "mu", "theta", "phi", "I", "TARGETS")
+    + ("generator", "weight")
 )
 
 
-def weight(m: tuple[int, int, int]) -> int:
-    """Weight of theta^i phi^j I^k: 2i + j + 2k."""
-    i, j, k = m
-    return 2 * i + j + 2 * k
+def __getattr__(name: str) -> Any:
+    if name in _HIERARCHY_NAMES:
+        from . import hierarchy
+
+        return getattr(hierarchy, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def generator(f: sp.Expr, *, shift: sp.Expr = mu) -> sp.Expr:
-    """Ito generator of (theta', phi, I') applied to f(theta', phi, I').
-
-    theta' = theta - shift, I' = I - shift s, so the drift of theta' is
-    -a (theta' + shift) - b phi^2 and that of I' is theta'.  Diffusion coefficients are
-    Delta_1^2 and Delta_2^2 (noise normalisation `white`: <eta eta'> = 2 delta).
-    """
-    drift_theta = -a * (theta + shift) - b * phi**2
-    return sp.expand(
-        drift_theta * sp.diff(f, theta)
-        - c * phi * sp.diff(f, phi)
-        + theta * sp.diff(f, I)
-        + delta1**2 * sp.diff(f, theta, 2)
-        + delta2**2 * sp.diff(f, phi, 2)
-    )
-
-
-def _as_moments(expr: sp.Expr) -> dict[tuple[int, int, int], sp.Expr]:
-    poly = sp.Poly(expr, theta, phi, I)
-    return {tuple(int(e) for e in mon): coeff for mon, coeff in poly.terms()}
-
-
-@cache
-def moment_equations(
-    targets: tuple[tuple[int, int, int], ...] = TARGETS,
-) -> tuple[tuple[tuple[int, int, int], ...], sp.Matrix]:
+def moment_equations(targets: tuple[tuple[int, int, int], ...] | None = None):
     """The closed moment hierarchy d m/ds = A m (derived with sympy from the generator).
 
     Returns `(monomials, A)`: the exponents (i, j, k) of E[theta'^i phi^j I'^k] -- the
-    closure of `targets` under the generator, ordered by (weight, i + 2k, i) so that A is
-    lower triangular -- and the sympy matrix A in the symbols a, b, c, Delta_1, Delta_2, mu.
+    closure of `targets` (default: the first three powers of theta' and I') under the
+    generator, ordered so that A is lower triangular -- and the sympy matrix A in the
+    symbols a, b, c, Delta_1, Delta_2, mu.  See `theory.hierarchy`.
     """
-    rhs: dict[tuple[int, int, int], dict[tuple[int, int, int], sp.Expr]] = {}
-    todo = list(targets)
-    while todo:
-        m = todo.pop()
-        if m in rhs:
-            continue
-        i, j, k = m
-        rhs[m] = _as_moments(generator(theta**i * phi**j * I**k)) if m != (0, 0, 0) else {}
-        todo.extend(n for n in rhs[m] if n not in rhs)
-    rhs.setdefault((0, 0, 0), {})
-    monomials = tuple(sorted(rhs, key=lambda m: (weight(m), m[0] + 2 * m[2], m[0], m[2])))
-    index = {m: n for n, m in enumerate(monomials)}
-    A = sp.zeros(len(monomials), len(monomials))
-    for m, terms in rhs.items():
-        for n, coeff in terms.items():
-            A[index[m], index[n]] += coeff
-    return monomials, A
+    from . import hierarchy
+
+    return hierarchy.moment_equations() if targets is None else hierarchy.moment_equations(targets)
 
 
-@cache
-def _numeric_system():
-    monomials, A = moment_equations()
-    A_fn = sp.lambdify((a, b, c, delta1, delta2, mu), A, modules="numpy")
-    return monomials, A_fn
+def stationary_moments_symbolic() -> dict[str, Any]:
+    """Stationary mean, variance and third central moment of theta, and the rate of
+    Var Theta(s) ~ rate / s, as sympy closed forms (see `theory.hierarchy`)."""
+    from . import hierarchy
+
+    return hierarchy.stationary_moments_symbolic()
 
 
 def _gaussian_raw_moments(mean: float, var: float, order: int) -> np.ndarray:
@@ -300,7 +255,9 @@ def nonlinear_moments(
     sf = s_arr.ravel()
 
     mu_st = -b_ * d2**2 / (a_ * c_)
-    monomials, A_fn = _numeric_system()
+    from .hierarchy import numeric_system
+
+    monomials, A_fn = numeric_system()
     idx = {m: n for n, m in enumerate(monomials)}
     max_i = max(m[0] for m in monomials)
     max_j = max(m[1] for m in monomials)
@@ -362,55 +319,6 @@ def nonlinear_moments(
     )
 
 
-@cache
-def stationary_moments_symbolic() -> dict[str, sp.Expr]:
-    """Stationary mean, variance and third central moment of theta (sympy closed forms).
-
-    Solves the stationary equations A m = 0 of the (theta, phi) part of the hierarchy
-    (unshifted variables, mu = 0) exactly with sympy (forward substitution), and adds the
-    rate 2 D of Var Theta(s) ~ 2 D / s, D = int_0^oo Cov_st(theta(0), theta(t)) dt, from
-    the stationary moments and the weight-2 block of the hierarchy (conditional means).
-    """
-    targets = ((1, 0, 0), (2, 0, 0), (3, 0, 0))
-    monomials, A = moment_equations(targets)
-    A = A.subs(mu, 0)
-    # A is lower triangular in this ordering with diagonal -(a i + c j) != 0 except for
-    # m_000 = 1 (no I moments in this closure): solve A m = 0 by forward substitution
-    sol: dict[tuple[int, int, int], sp.Expr] = {}
-    for r, mon in enumerate(monomials):
-        if mon == (0, 0, 0):
-            sol[mon] = sp.Integer(1)
-            continue
-        rest = sum((A[r, k] * sol[monomials[k]] for k in range(r)), sp.Integer(0))
-        sol[mon] = sp.cancel(-rest / A[r, r])
-    m1, m2, m3 = (sp.factor(sol[(n, 0, 0)]) for n in (1, 2, 3))
-    var = sp.factor(sp.simplify(m2 - m1**2))
-    m3c = sp.factor(sp.simplify(m3 - 3 * m1 * m2 + 2 * m1**3))
-    # D = int_0^oo Cov_st(theta(0), theta(t)) dt from the same hierarchy: the centred
-    # conditional means y = (phi^2 - <phi^2>, theta - <theta>) obey dy/dt = M y (the
-    # weight-2 block of A), so int_0^oo E[y(t) | y(0)] dt = -M^{-1} y(0) and
-    # D = (-M^{-1})[theta, :] . (Cov_st(theta, phi^2), Var_st theta).
-    idx = {mm: r for r, mm in enumerate(monomials)}
-    blk = [idx[(0, 2, 0)], idx[(1, 0, 0)]]
-    M = sp.Matrix(2, 2, lambda r, k: A[blk[r], blk[k]])
-    cov_theta_phi2 = sol[(1, 2, 0)] - m1 * sol[(0, 2, 0)]
-    D = (-M.inv())[1, :] * sp.Matrix([cov_theta_phi2, var])
-    rate = sp.factor(sp.simplify(2 * D[0]))
-    return {
-        "theta_mean": m1,
-        "theta_var": var,
-        "theta_m3": m3c,
-        "Theta_var_rate": rate,
-    }
-
-
-@cache
-def _stationary_fn():
-    exprs = stationary_moments_symbolic()
-    keys = ("theta_mean", "theta_var", "theta_m3", "Theta_var_rate")
-    return keys, sp.lambdify((a, b, c, delta1, delta2), [exprs[k] for k in keys], "math")
-
-
 def nonlinear_stationary(
     *, a: float, b: float, c: float, delta1: float, delta2: float
 ) -> NonlinearStationary:
@@ -421,6 +329,8 @@ def nonlinear_stationary(
     See `NonlinearStationary` for the fields.
     """
     a_, b_, c_, d1, d2, _, _ = _validate(a, b, c, delta1, delta2, 0.0, None)
-    keys, fn = _stationary_fn()
+    from .hierarchy import stationary_fn
+
+    keys, fn = stationary_fn()
     vals = fn(a_, b_, c_, d1, d2)
     return NonlinearStationary(**{k: float(v) for k, v in zip(keys, vals, strict=True)})

@@ -27,14 +27,27 @@ Derivation chain (labels are the paper's equation labels):
   (-b Delta_2^2 / (a c)); stationary Var theta from the hierarchy, compared with an
   independent Ito/Isserlis double integral of the phi^2 forcing.
 
-All derivations together take a few seconds (cached with `functools.lru_cache`).
+Cost and caching.  All derivations and their checks take ~4 s CPU (sympy's integrate,
+limit and simplify, spread over ~30 steps; no single step dominates).  They are cached
+twice: in the process (`functools.lru_cache`) and on disk, as `sympy.srepr` text in
+`$BRIDGESTAT_CACHE_DIR` (default `$XDG_CACHE_HOME/bridgestat`, i.e. `~/.cache/bridgestat`),
+under a key made of the source of this module and of `theory.hierarchy` and the sympy
+version -- any change to a derivation or to sympy derives afresh.  A cache entry is
+written only when the expressions survive the srepr round trip unchanged; an unreadable
+entry is ignored.  `BRIDGESTAT_NO_CACHE=1` skips the disk cache; `derivations_cached()`
+says whether this process read its results from it, and `derivation_time()` /
+`derivation_cpu_time()` are the times this process spent (loading, when cached).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import time
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import sympy as sp
 
@@ -45,6 +58,7 @@ __all__ = [
     "derivation_cpu_time",
     "derivation_time",
     "derivations",
+    "derivations_cached",
     "printed_forms",
     "symbols",
 ]
@@ -99,9 +113,84 @@ def _in_sigma_eq(expr: sp.Expr) -> sp.Expr:
     return sp.simplify(expr.subs(delta1, sp.sqrt(a * sigma_eq2)))
 
 
+# ----------------------------------------------------------------------- disk cache
+def _cache_file(kind: str) -> Path | None:
+    """Where the disk cache keeps `kind` ("derivations" or "checks"), or None (disabled)."""
+    if os.environ.get("BRIDGESTAT_NO_CACHE", "").strip() not in ("", "0"):
+        return None
+    root = os.environ.get("BRIDGESTAT_CACHE_DIR")
+    if not root:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        root = os.path.join(base, "bridgestat")
+    h = hashlib.sha256(sp.__version__.encode())
+    for name in ("symbolic.py", "hierarchy.py"):
+        h.update(Path(__file__).with_name(name).read_bytes())
+    return Path(root) / f"{kind}-{h.hexdigest()[:20]}.json"
+
+
+def _cache_read(kind: str) -> object | None:
+    path = _cache_file(kind)
+    if path is None:
+        return None
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None  # absent or unreadable: derive afresh
+
+
+def _cache_write(kind: str, doc: object) -> None:
+    path = _cache_file(kind)
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(doc), encoding="utf-8")
+        os.replace(tmp, path)  # atomic: a reader sees the old entry or the whole new one
+    except OSError:
+        pass  # an unwritable cache only costs the next run the derivation time
+
+
+def _to_text(expr: sp.Expr) -> str | None:
+    """srepr of `expr` if it reads back identical (else None: do not cache)."""
+    text = sp.srepr(expr)
+    return text if sp.sympify(text) == expr else None
+
+
+def _from_text(text: str) -> sp.Expr:
+    return sp.sympify(text)
+
+
+_CACHED: dict[str, bool] = {}
+
+
+def derivations_cached() -> bool:
+    """True when this process read the derivations (and checks) from the disk cache."""
+    _derive()
+    return _CACHED.get("derivations", False)
+
+
 @lru_cache(maxsize=1)
 def _derive() -> tuple[dict[str, sp.Expr], float, float]:
     t0, c0 = time.perf_counter(), time.process_time()
+    doc = _cache_read("derivations")
+    if isinstance(doc, dict):
+        try:
+            out = {label: _from_text(text) for label, text in doc.items()}
+        except Exception:  # a damaged entry: derive afresh
+            out = None
+        if out is not None:
+            _CACHED["derivations"] = True
+            return out, time.perf_counter() - t0, time.process_time() - c0
+    out = _derive_afresh()
+    texts = {label: _to_text(expr) for label, expr in out.items()}
+    if all(v is not None for v in texts.values()):
+        _cache_write("derivations", texts)
+    _CACHED["derivations"] = False
+    return out, time.perf_counter() - t0, time.process_time() - c0
+
+
+def _derive_afresh() -> dict[str, sp.Expr]:
     out: dict[str, sp.Expr] = {}
     G = _propagator()
     out["ou"] = sp.Eq(sp.Symbol("theta(s)"), theta0 * G)  # homogeneous solution (propagator)
@@ -173,7 +262,7 @@ def _derive() -> tuple[dict[str, sp.Expr], float, float]:
     out["theta_var_stationary"] = stat["theta_var"]
     out["theta_m3_stationary"] = stat["theta_m3"]
     out["Theta_var_rate"] = stat["Theta_var_rate"]
-    return out, time.perf_counter() - t0, time.process_time() - c0
+    return out
 
 
 def derivations() -> dict[str, sp.Expr]:
@@ -191,12 +280,14 @@ def derivations() -> dict[str, sp.Expr]:
 
 
 def derivation_time() -> float:
-    """Wall time (s) the first call to `derivations` took (all derivations together)."""
+    """Wall time (s) the first call to `derivations` took in this process (all derivations
+    together; reading them when `derivations_cached()`)."""
     return _derive()[1]
 
 
 def derivation_cpu_time() -> float:
-    """CPU time (s) of the first call to `derivations` (insensitive to machine load)."""
+    """CPU time (s) of the first call to `derivations` in this process (insensitive to
+    machine load; reading them when `derivations_cached()`)."""
     return _derive()[2]
 
 
@@ -380,6 +471,26 @@ def check_derivations() -> list[Check]:
 @lru_cache(maxsize=1)
 def _check_all() -> tuple[Check, ...]:
     der = derivations()
+    doc = _cache_read("checks") if _CACHED.get("derivations") else None
+    if isinstance(doc, list) and [d[0] for d in doc] == list(der):
+        try:
+            return tuple(
+                Check(label, der[label], None if pr is None else _from_text(pr), ok, how)
+                for label, pr, ok, how in doc
+            )
+        except Exception:  # a damaged entry: check afresh
+            pass
+    checks = _check_all_afresh(der)
+    texts = [None if c.printed is None else _to_text(c.printed) for c in checks]
+    if all(tx is not None or c.printed is None for tx, c in zip(texts, checks, strict=True)):
+        _cache_write(
+            "checks",
+            [[c.label, tx, c.matched, c.how] for c, tx in zip(checks, texts, strict=True)],
+        )
+    return checks
+
+
+def _check_all_afresh(der: dict[str, sp.Expr]) -> tuple[Check, ...]:
     printed = printed_forms()
     indep = _independent_forms()
     out = []

@@ -67,3 +67,41 @@ def test_stationary_nonlinear_reduce_to_paper_at_b0():
 def test_derivation_time_is_recorded():
     # measured, not asserted against a wall-clock limit (reported in the README)
     assert sym.derivation_time() > 0
+
+
+def test_disk_cache_round_trip(tmp_path):
+    """A second process reads the derivations and checks from the disk cache, and they are
+    identical (srepr) to those derived afresh; a damaged entry is ignored."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import json\n"
+        "import sympy as sp\n"
+        "from theory import symbolic as sym\n"
+        "d = sym.derivations(); c = sym.check_derivations()\n"
+        "print(json.dumps({'cached': sym.derivations_cached(),"
+        " 'd': {k: sp.srepr(v) for k, v in d.items()},"
+        " 'c': [[x.label, x.matched, x.how, sp.srepr(x.printed)] for x in c]}))\n"
+    )
+    env = dict(os.environ, BRIDGESTAT_CACHE_DIR=str(tmp_path))
+    env.pop("BRIDGESTAT_NO_CACHE", None)
+
+    def run():
+        out = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300
+        )
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
+    first, second = run(), run()
+    assert first["cached"] is False and second["cached"] is True
+    assert first["d"] == second["d"] and first["c"] == second["c"]
+    assert first["d"] == {k: sp.srepr(v) for k, v in sym.derivations().items()}  # afresh here
+    files = sorted(tmp_path.iterdir())
+    assert [f.name.split("-")[0] for f in files] == ["checks", "derivations"]
+    for f in files:
+        f.write_text("{not json")
+    assert run()["cached"] is False
