@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from .params import ModelParams, check_parameter, resolve_params
+
 __all__ = [
     "alpha_from_p",
     "length_density",
@@ -103,6 +105,21 @@ def _check(name: str, value: Any, *, positive: bool = False, nonneg: bool = Fals
         raise ValueError(f"{name} must be >= 0, got {value!r}")
 
 
+def _ou_params(
+    where: str, params: Any, a: Any, sigma_eq2: Any, sigma0_2: Any, *, with_sigma0: bool = True
+) -> tuple[Any, Any, Any]:
+    """(a, sigma_eq^2, sigma_0^2) from a `ModelParams` or from the keywords, validated by
+    the one validator `check_parameter` (arrays allowed; JAX tracers pass unchecked)."""
+    names = ("a", "sigma_eq2", "sigma0_2") if with_sigma0 else ("a", "sigma_eq2")
+    given = dict(zip(names, (a, sigma_eq2, sigma0_2), strict=False))
+    p = resolve_params(where, params, given, names)
+    if p is not None:
+        return p.a, p.sigma_eq2, p.sigma0_2
+    for name in names:
+        check_parameter(name, given[name], scalar=False)
+    return a, sigma_eq2, sigma0_2
+
+
 def _check_s(name: str, s: Any) -> None:
     v = _concrete(s)
     if v is None:
@@ -156,7 +173,13 @@ def _float(xp, x):
 
 # ----------------------------------------------------------------------------- OU theory
 def link_angle_correlation(
-    s: ArrayLike, s2: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: float
+    s: ArrayLike,
+    s2: ArrayLike,
+    params: ModelParams | None = None,
+    *,
+    a: ArrayLike = None,
+    sigma_eq2: ArrayLike = None,
+    sigma0_2: ArrayLike = None,
 ) -> ArrayLike:
     """Two-point function of the link angle, eq. `thcor`.
 
@@ -167,16 +190,16 @@ def link_angle_correlation(
 
     **Arguments:**
     - `s`, `s2`: arc lengths s, s' >= 0 (broadcast against each other).
+    - `params`: a `ModelParams` (uses its a, sigma_eq2 = Delta_1^2/a, sigma0_2), or else
+      the three keywords below (numbers or arrays; not both forms at once).
     - `a`: relaxation rate (> 0); the correlation length is xi = 1/a.
     - `sigma_eq2`: equilibrium variance sigma_eq^2 = Delta_1^2 / a (>= 0).
     - `sigma0_2`: variance of the initial angle sigma_0^2 (>= 0).
     """
+    a, sigma_eq2, sigma0_2 = _ou_params("link_angle_correlation", params, a, sigma_eq2, sigma0_2)
     xp = _namespace(s, s2, a, sigma_eq2, sigma0_2)
     _check_s("s", s)
     _check_s("s2", s2)
-    _check("a", a, positive=True)
-    _check("sigma_eq2", sigma_eq2, nonneg=True)
-    _check("sigma0_2", sigma0_2, nonneg=True)
     s = _float(xp, s)
     s2 = _float(xp, s2)
     decay = xp.exp(-a * xp.abs(s - s2))
@@ -189,18 +212,23 @@ def link_angle_correlation(
     return xp.where(sigma0_2 >= sigma_eq2, printed, positive)
 
 
-def link_angle_variance(s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: float) -> ArrayLike:
+def link_angle_variance(
+    s: ArrayLike,
+    params: ModelParams | None = None,
+    *,
+    a: ArrayLike = None,
+    sigma_eq2: ArrayLike = None,
+    sigma0_2: ArrayLike = None,
+) -> ArrayLike:
     """Variance of the link angle, `thcor` at s = s':
 
     <theta^2>(s) = sigma_eq^2 + (sigma_0^2 - sigma_eq^2) e^{-2 a s}.
 
     **Arguments:** as `link_angle_correlation`.
     """
+    a, sigma_eq2, sigma0_2 = _ou_params("link_angle_variance", params, a, sigma_eq2, sigma0_2)
     xp = _namespace(s, a, sigma_eq2, sigma0_2)
     _check_s("s", s)
-    _check("a", a, positive=True)
-    _check("sigma_eq2", sigma_eq2, nonneg=True)
-    _check("sigma0_2", sigma0_2, nonneg=True)
     s = _float(xp, s)
     # as in `link_angle_correlation`: the printed form where it adds non-negative terms,
     # sigma_eq^2 (1 - e^{-2as}) + sigma_0^2 e^{-2as} (expm1, no cancellation) otherwise.
@@ -209,7 +237,14 @@ def link_angle_variance(s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: f
     return xp.where(sigma0_2 >= sigma_eq2, printed, positive)
 
 
-def mean_angle_variance(s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: float) -> ArrayLike:
+def mean_angle_variance(
+    s: ArrayLike,
+    params: ModelParams | None = None,
+    *,
+    a: ArrayLike = None,
+    sigma_eq2: ArrayLike = None,
+    sigma0_2: ArrayLike = None,
+) -> ArrayLike:
     """Variance of the mean angle Theta(s) = (1/s) int_0^s theta (`Thdef`), eq. `Thvar`:
 
     <Theta^2>(s) = 2 sigma_eq^2 (a s - 1 + e^{-a s}) / (a s)^2
@@ -224,11 +259,9 @@ def mean_angle_variance(s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: f
 
     **Arguments:** as `link_angle_correlation`.
     """
+    a, sigma_eq2, sigma0_2 = _ou_params("mean_angle_variance", params, a, sigma_eq2, sigma0_2)
     xp = _namespace(s, a, sigma_eq2, sigma0_2)
     _check_s("s", s)
-    _check("a", a, positive=True)
-    _check("sigma_eq2", sigma_eq2, nonneg=True)
-    _check("sigma0_2", sigma0_2, nonneg=True)
     x = a * _float(xp, s)
     g2 = _g2(xp, x)
     # sigma_0^2 >= sigma_eq^2: the printed form adds non-negative terms.  Otherwise it
@@ -239,45 +272,67 @@ def mean_angle_variance(s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: f
     return xp.where(sigma0_2 >= sigma_eq2, printed, positive)
 
 
-def mean_angle_variance_stationary(s: ArrayLike, *, a: float, sigma_eq2: float) -> ArrayLike:
+def mean_angle_variance_stationary(
+    s: ArrayLike,
+    params: ModelParams | None = None,
+    *,
+    a: ArrayLike = None,
+    sigma_eq2: ArrayLike = None,
+) -> ArrayLike:
     """First (stationary) term of `Thvar`: 2 sigma_eq^2 (a s - 1 + e^{-a s}) / (a s)^2.
 
     This is the curve the paper fits to <Theta^2>(n) in figure `figvar` (it equals `Thvar`
     when sigma_0^2 = sigma_eq^2, i.e. a stationary initial angle).  Limit sigma_eq^2 at
     s = 0; stable for small a s as in `mean_angle_variance`.
 
-    **Arguments:** `s` (>= 0), `a` (> 0), `sigma_eq2` (>= 0).
+    **Arguments:** `s` (>= 0), and `params` (a `ModelParams`) or `a` (> 0), `sigma_eq2` (>= 0).
     """
+    a, sigma_eq2, _ = _ou_params(
+        "mean_angle_variance_stationary", params, a, sigma_eq2, None, with_sigma0=False
+    )
     xp = _namespace(s, a, sigma_eq2)
     _check_s("s", s)
-    _check("a", a, positive=True)
-    _check("sigma_eq2", sigma_eq2, nonneg=True)
     x = a * _float(xp, s)
     return 2.0 * sigma_eq2 * _g1(xp, x)
 
 
-def mean_angle_variance_asymptote(s: ArrayLike, *, a: float, sigma_eq2: float) -> ArrayLike:
+def mean_angle_variance_asymptote(
+    s: ArrayLike,
+    params: ModelParams | None = None,
+    *,
+    a: ArrayLike = None,
+    sigma_eq2: ArrayLike = None,
+) -> ArrayLike:
     """Large-s asymptote of `Thvar`, eq. `thas`: <Theta^2>(s) ~ 2 sigma_eq^2 / (a s).
 
     Diverges at s = 0 (returns inf there); meaningful for a s >> 1.
     """
+    a, sigma_eq2, _ = _ou_params(
+        "mean_angle_variance_asymptote", params, a, sigma_eq2, None, with_sigma0=False
+    )
     xp = _namespace(s, a, sigma_eq2)
     _check_s("s", s)
-    _check("a", a, positive=True)
-    _check("sigma_eq2", sigma_eq2, nonneg=True)
     s = _float(xp, s)
     with np.errstate(divide="ignore"):
         return 2.0 * sigma_eq2 / (a * s)
 
 
 def vertical_extension_variance(
-    s: ArrayLike, *, a: float, sigma_eq2: float, sigma0_2: float
+    s: ArrayLike,
+    params: ModelParams | None = None,
+    *,
+    a: ArrayLike = None,
+    sigma_eq2: ArrayLike = None,
+    sigma0_2: ArrayLike = None,
 ) -> ArrayLike:
     """<Z^2>(s) = s^2 <Theta^2>(s) for the vertical extension Z ~ s Theta(s), eq. `zed`.
 
     Exact within the small-angle model (`Thvar` times s^2); its large-s asymptote is
     2 sigma_eq^2 s / a = 2 (Delta_1 / a)^2 s (random-walk growth, Z_n ~ n^{1/2}).
     """
+    a, sigma_eq2, sigma0_2 = _ou_params(
+        "vertical_extension_variance", params, a, sigma_eq2, sigma0_2
+    )
     xp = _namespace(s)
     v = mean_angle_variance(s, a=a, sigma_eq2=sigma_eq2, sigma0_2=sigma0_2)
     s = _float(xp, s)

@@ -40,13 +40,13 @@ b = 0 to 1e-12, and against `scipy.integrate.solve_ivp` of the same ODE).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .closed_forms import link_angle_variance, mean_angle_variance
+from .params import ModelParams, resolve_params
 
 __all__ = [
     "NonlinearMoments",
@@ -107,20 +107,6 @@ def _gaussian_raw_moments(mean: float, var: float, order: int) -> np.ndarray:
     for n in range(2, order + 1):
         m[n] = mean * m[n - 1] + (n - 1) * var * m[n - 2]
     return m
-
-
-def _check_param(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and not v > 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if nonneg and not v >= 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return v
 
 
 def _propagate(A: np.ndarray, x0: np.ndarray, s: np.ndarray, *, taylor_terms: int = 30):
@@ -202,28 +188,26 @@ class NonlinearStationary:
     Theta_var_rate: float
 
 
-def _validate(a_, b_, c_, d1, d2, sigma0_2, phi0_var):
-    a_ = _check_param("a", a_, positive=True)
-    b_ = _check_param("b", b_)
-    c_ = _check_param("c", c_, positive=True)
-    d1 = _check_param("delta1", d1, nonneg=True)
-    d2 = _check_param("delta2", d2, nonneg=True)
-    sigma0_2 = _check_param("sigma0_2", sigma0_2, nonneg=True)
-    if phi0_var is None:
-        phi0_var = d2**2 / c_
-    phi0_var = _check_param("phi0_var", phi0_var, nonneg=True)
-    return a_, b_, c_, d1, d2, sigma0_2, phi0_var
+def _model(
+    where: str, params: ModelParams | None, kw: dict[str, Any], defaults: dict[str, Any]
+) -> ModelParams:
+    """The `ModelParams` given, or one built from the keywords (validated once, there)."""
+    p = resolve_params(where, params, kw, tuple(k for k in kw if k not in defaults))
+    if p is not None:
+        return p
+    return ModelParams(**{**kw, **{k: v for k, v in defaults.items() if kw[k] is None}})
 
 
 def nonlinear_moments(
     s: Any,
+    params: ModelParams | None = None,
     *,
-    a: float,
-    b: float,
-    c: float,
-    delta1: float,
-    delta2: float,
-    sigma0_2: float,
+    a: float | None = None,
+    b: float | None = None,
+    c: float | None = None,
+    delta1: float | None = None,
+    delta2: float | None = None,
+    sigma0_2: float | None = None,
     phi0_var: float | None = None,
 ) -> NonlinearMoments:
     """Exact moments of the nonlinear model `cou1`, `cou2` (beyond the paper).
@@ -238,12 +222,16 @@ def nonlinear_moments(
 
     **Arguments:**
     - `s`: arc lengths >= 0 (any shape; the result arrays have the same shape).
+    - `params`: a `ModelParams`, or else the keywords below (not both).
     - `a` (> 0), `b` (any sign), `c` (> 0): rates and coupling of `cou1`, `cou2`.
     - `delta1`, `delta2` (>= 0): noise amplitudes Delta_1, Delta_2 (`white`).
     - `sigma0_2` (>= 0): variance of theta_0.
     - `phi0_var` (>= 0): variance of phi_0; default Delta_2^2 / c (phi stationary).
     """
-    a_, b_, c_, d1, d2, sigma0_2, phi0_var = _validate(a, b, c, delta1, delta2, sigma0_2, phi0_var)
+    kw = dict(a=a, b=b, c=c, delta1=delta1, delta2=delta2, sigma0_2=sigma0_2, phi0_var=phi0_var)
+    p = _model("nonlinear_moments", params, kw, {"phi0_var": None})
+    a_, b_, c_, d1, d2 = p.a, p.b, p.c, p.delta1, p.delta2
+    sigma0_2, phi0_var = p.sigma0_2, p.phi0_var
     s_arr = np.asarray(s, dtype=float)
     if np.any(np.isnan(s_arr)):
         raise ValueError("s must not contain NaN")
@@ -320,7 +308,13 @@ def nonlinear_moments(
 
 
 def nonlinear_stationary(
-    *, a: float, b: float, c: float, delta1: float, delta2: float
+    params: ModelParams | None = None,
+    *,
+    a: float | None = None,
+    b: float | None = None,
+    c: float | None = None,
+    delta1: float | None = None,
+    delta2: float | None = None,
 ) -> NonlinearStationary:
     """Stationary statistics of `cou1`, `cou2` (s -> infinity), from the exact hierarchy.
 
@@ -328,7 +322,9 @@ def nonlinear_stationary(
     Var theta = Delta_1^2 / a + 2 b^2 Delta_2^4 / (a c^2 (a + 2 c)).
     See `NonlinearStationary` for the fields.
     """
-    a_, b_, c_, d1, d2, _, _ = _validate(a, b, c, delta1, delta2, 0.0, None)
+    kw = dict(a=a, b=b, c=c, delta1=delta1, delta2=delta2, sigma0_2=None)
+    p = _model("nonlinear_stationary", params, kw, {"sigma0_2": 0.0})  # sigma0_2: unused
+    a_, b_, c_, d1, d2 = p.a, p.b, p.c, p.delta1, p.delta2
     from .hierarchy import stationary_fn
 
     keys, fn = stationary_fn()

@@ -11,20 +11,68 @@ integrated angle I(s) = int_0^s theta starts at I(0) = 0 (`Thdef`).
 
 from __future__ import annotations
 
-import math
+import sys
 from dataclasses import dataclass, field
+from typing import Any
 
-__all__ = ["ModelParams"]
+import numpy as np
+
+__all__ = ["ModelParams", "check_parameter", "resolve_params"]
+
+# The one rule per model parameter: (condition, what the parameter is).  `ModelParams`,
+# the closed forms, the moments and the engines all validate through `check_parameter`.
+_RULES: dict[str, tuple[str, str]] = {
+    "a": ("> 0", "relaxation rate of theta"),
+    "b": ("real", "coupling of theta to phi^2"),
+    "c": ("> 0", "relaxation rate of phi"),
+    "delta1": (">= 0", "noise amplitude Delta_1"),
+    "delta2": (">= 0", "noise amplitude Delta_2"),
+    "sigma0_2": (">= 0", "variance of theta_0"),
+    "phi0_var": (">= 0", "variance of phi_0"),
+    "sigma_eq2": (">= 0", "equilibrium variance Delta_1^2 / a"),
+}
 
 
-def _check_real(name: str, value: object) -> float:
+def _concrete(value: Any) -> np.ndarray | None:
+    """`value` as a float array, or None for a JAX tracer (no value at trace time)."""
+    jax = sys.modules.get("jax")
+    if jax is not None and isinstance(value, jax.Array):
+        try:
+            return np.asarray(value, dtype=float)
+        except Exception:  # TracerArrayConversionError / ConcretizationTypeError
+            return None
     try:
-        x = float(value)  # type: ignore[arg-type]
+        return np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"ModelParams: {name} must be a real number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ValueError(f"ModelParams: {name} must be finite, got {value!r}")
-    return x
+        raise ValueError(f"must be a real number, got {value!r}") from None
+
+
+def check_parameter(name: str, value: Any, *, scalar: bool = True) -> Any:
+    """Validate the model parameter `name` (the one validator of `cou1`/`cou2`'s parameters).
+
+    **Arguments:**
+
+    - `name`: one of a, b, c, delta1, delta2, sigma0_2, phi0_var, sigma_eq2.
+    - `value`: a real number (Python or numpy scalar); with `scalar=False` also an array
+      (every element checked) or a JAX tracer (not checked: no value at trace time).
+
+    Returns `float(value)` when `scalar`, else `value` unchanged.  Raises `ValueError`
+    whose message starts with the parameter's name and says the rule it breaks.
+    """
+    rule, meaning = _RULES[name]
+    try:
+        v = _concrete(value)
+    except ValueError as exc:
+        raise ValueError(f"{name} {exc}") from None
+    if v is None:
+        return value
+    if scalar and v.ndim != 0:
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if (rule == "> 0" and not np.all(v > 0)) or (rule == ">= 0" and not np.all(v >= 0)):
+        raise ValueError(f"{name} must be {rule} ({meaning}), got {value!r}")
+    return float(v) if scalar else value
 
 
 @dataclass(frozen=True)
@@ -46,7 +94,9 @@ class ModelParams:
     Derived: `sigma_eq2` = Delta_1^2 / a, the equilibrium link-angle variance of the paper;
     `phi_eq2` = Delta_2^2 / c; `phi0_var` is stored resolved (never `None`).
 
-    Raises `ValueError` naming the offending parameter.
+    Raises `ValueError` naming the offending parameter (`check_parameter`, the one
+    validator).  This is what the closed forms (`params=`), `nonlinear_moments`, the
+    predicted distributions and the SDE engines accept.
     """
 
     a: float
@@ -60,29 +110,12 @@ class ModelParams:
     phi_eq2: float = field(init=False)
 
     def __post_init__(self) -> None:
-        vals = {}
-        for name in ("a", "b", "c", "delta1", "delta2", "sigma0_2"):
-            vals[name] = _check_real(name, getattr(self, name))
-        if vals["a"] <= 0:
-            raise ValueError(f"ModelParams: a must be > 0 (relaxation rate), got {self.a!r}")
-        if vals["c"] <= 0:
-            raise ValueError(f"ModelParams: c must be > 0 (relaxation rate), got {self.c!r}")
-        for name in ("delta1", "delta2"):
-            if vals[name] < 0:
-                raise ValueError(f"ModelParams: {name} must be >= 0, got {getattr(self, name)!r}")
-        if vals["sigma0_2"] < 0:
-            raise ValueError(
-                f"ModelParams: sigma0_2 must be >= 0 (a variance), got {self.sigma0_2!r}"
-            )
+        vals = {
+            name: check_parameter(name, getattr(self, name))
+            for name in ("a", "b", "c", "delta1", "delta2", "sigma0_2")
+        }
         phi_eq2 = vals["delta2"] ** 2 / vals["c"]
-        if self.phi0_var is None:
-            phi0 = phi_eq2
-        else:
-            phi0 = _check_real("phi0_var", self.phi0_var)
-            if phi0 < 0:
-                raise ValueError(
-                    f"ModelParams: phi0_var must be >= 0 (a variance), got {self.phi0_var!r}"
-                )
+        phi0 = phi_eq2 if self.phi0_var is None else check_parameter("phi0_var", self.phi0_var)
         for name, v in vals.items():
             object.__setattr__(self, name, v)
         object.__setattr__(self, "phi0_var", phi0)
@@ -100,3 +133,27 @@ class ModelParams:
             "sigma0_2": self.sigma0_2,
             "phi0_var": self.phi0_var,
         }
+
+
+def resolve_params(
+    where: str, params: ModelParams | None, given: dict[str, Any], required: tuple[str, ...]
+) -> ModelParams | None:
+    """`params`, or None when the keyword form is used; refuses a mix of the two.
+
+    `given` maps the keyword names to their values (None: not given); with `params` none
+    may be given, without it every name in `required` must be (`TypeError` otherwise).
+    """
+    passed = [k for k, v in given.items() if v is not None]
+    if params is not None:
+        if not isinstance(params, ModelParams):
+            raise TypeError(f"{where}: params must be a ModelParams, got {type(params).__name__}")
+        if passed:
+            raise TypeError(
+                f"{where}: give either params= or the keywords {', '.join(required)}, "
+                f"not both (got params and {', '.join(passed)})"
+            )
+        return params
+    missing = [k for k in required if given.get(k) is None]
+    if missing:
+        raise TypeError(f"{where}: missing {', '.join(missing)} (or pass params=ModelParams)")
+    return None
