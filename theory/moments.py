@@ -19,12 +19,18 @@ triangular (eigenvalues -(a i + c j)): the linear ODE has the exact solution
 m(s) = exp(A s) m(0), which is what `nonlinear_moments` evaluates (there is no need for a
 generic closed form, which would be singular at resonances such as a = 2c).
 
-Numerics.  Central moments are formed from raw moments of theta' = theta - mu and
-I' = I - mu s (the same kind of closed system, with an extra constant drift -a mu), for
-mu = 0 and for the stationary mean mu = -b Delta_2^2/(a c), taking per s the shift nearer
-to the mean: this keeps the cancellation in m3 - 3 m1 m2 + 2 m1^3 small both for short
-bridges (mean ~ 0) and long ones (mean -> mu; without the shift the raw moments of I
-grow like (mu s)^3).  The
+Numerics.  Given phi, theta and I are linear in (theta_0, W_1): theta = e^{-as} theta_0 +
+(OU noise) + F with the forcing F = -b int_0^s e^{-a(s-u)} phi(u)^2 du, independent of
+the Gaussian part (likewise I).  So the variances are the linear ones (`thcor` at s = s',
+`Thvar`, from `theory.closed_forms`) plus Var F, and the mean and third cumulant are
+those of F; the hierarchy is propagated for F alone (Delta_1 = 0, theta_0 = 0), which
+keeps the third moments accurate at small s (m3 ~ s^3 would otherwise be formed from
+E[theta^3] ~ 3 sigma_0^2 E[F] ~ s).  Central moments of F are formed from raw moments
+of theta' = theta - mu and I' = I - mu s (the same kind of closed system, with an extra
+constant drift -a mu), for mu = 0 and for the stationary mean mu = -b Delta_2^2/(a c),
+taking per s the shift nearer to the mean: this keeps the cancellation in
+m3 - 3 m1 m2 + 2 m1^3 small both for short bridges (mean ~ 0) and long ones (mean -> mu;
+without the shift the raw moments of I grow like (mu s)^3).  The
 matrix is balanced (`scipy.linalg.matrix_balance`) and exp(A s) m(0) is evaluated as
 exp(A r) [Taylor series on vectors, relative accuracy even for s -> 0] followed by the
 binary powers exp(A 2^k h) for the integer part s = n h + r: a few matrix-matrix products
@@ -34,13 +40,13 @@ b = 0 to 1e-12, and against `scipy.integrate.solve_ivp` of the same ODE).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from functools import cache
 from typing import Any
 
 import numpy as np
-import sympy as sp
+
+from .closed_forms import link_angle_variance, mean_angle_variance
+from .params import ModelParams, resolve_params
 
 __all__ = [
     "NonlinearMoments",
@@ -51,85 +57,42 @@ __all__ = [
     "stationary_moments_symbolic",
 ]
 
-# symbols of the model (all positive except the coupling b, which may have either sign)
-a, c, delta1, delta2 = sp.symbols("a c Delta_1 Delta_2", positive=True)
-b = sp.Symbol("b", real=True)
-mu = sp.Symbol("mu", real=True)  # shift of theta (numerically: the stationary mean)
-theta, phi, I = sp.symbols("theta phi I", real=True)
 
-#: the moments the public functions return: theta', theta'^2, theta'^3, I', I'^2, I'^3
-TARGETS: tuple[tuple[int, int, int], ...] = (
-    (1, 0, 0),
-    (2, 0, 0),
-    (3, 0, 0),
-    (0, 0, 1),
-    (0, 0, 2),
-    (0, 0, 3),
+# The symbolic hierarchy lives in `theory.hierarchy` (sympy, imported on first use).  Its
+# symbols and helpers stay reachable as attributes of this module.
+_HIERARCHY_NAMES = frozenset(
+    ("a", "b", "c", "delta1", "delta2", "mu", "theta", "phi", "I", "TARGETS")
+    + ("generator", "weight")
 )
 
 
-def weight(m: tuple[int, int, int]) -> int:
-    """Weight of theta^i phi^j I^k: 2i + j + 2k."""
-    i, j, k = m
-    return 2 * i + j + 2 * k
+def __getattr__(name: str) -> Any:
+    if name in _HIERARCHY_NAMES:
+        from . import hierarchy
+
+        return getattr(hierarchy, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def generator(f: sp.Expr, *, shift: sp.Expr = mu) -> sp.Expr:
-    """Ito generator of (theta', phi, I') applied to f(theta', phi, I').
-
-    theta' = theta - shift, I' = I - shift s, so the drift of theta' is
-    -a (theta' + shift) - b phi^2 and that of I' is theta'.  Diffusion coefficients are
-    Delta_1^2 and Delta_2^2 (noise normalisation `white`: <eta eta'> = 2 delta).
-    """
-    drift_theta = -a * (theta + shift) - b * phi**2
-    return sp.expand(
-        drift_theta * sp.diff(f, theta)
-        - c * phi * sp.diff(f, phi)
-        + theta * sp.diff(f, I)
-        + delta1**2 * sp.diff(f, theta, 2)
-        + delta2**2 * sp.diff(f, phi, 2)
-    )
-
-
-def _as_moments(expr: sp.Expr) -> dict[tuple[int, int, int], sp.Expr]:
-    poly = sp.Poly(expr, theta, phi, I)
-    return {tuple(int(e) for e in mon): coeff for mon, coeff in poly.terms()}
-
-
-@cache
-def moment_equations(
-    targets: tuple[tuple[int, int, int], ...] = TARGETS,
-) -> tuple[tuple[tuple[int, int, int], ...], sp.Matrix]:
+def moment_equations(targets: tuple[tuple[int, int, int], ...] | None = None):
     """The closed moment hierarchy d m/ds = A m (derived with sympy from the generator).
 
     Returns `(monomials, A)`: the exponents (i, j, k) of E[theta'^i phi^j I'^k] -- the
-    closure of `targets` under the generator, ordered by (weight, i + 2k, i) so that A is
-    lower triangular -- and the sympy matrix A in the symbols a, b, c, Delta_1, Delta_2, mu.
+    closure of `targets` (default: the first three powers of theta' and I') under the
+    generator, ordered so that A is lower triangular -- and the sympy matrix A in the
+    symbols a, b, c, Delta_1, Delta_2, mu.  See `theory.hierarchy`.
     """
-    rhs: dict[tuple[int, int, int], dict[tuple[int, int, int], sp.Expr]] = {}
-    todo = list(targets)
-    while todo:
-        m = todo.pop()
-        if m in rhs:
-            continue
-        i, j, k = m
-        rhs[m] = _as_moments(generator(theta**i * phi**j * I**k)) if m != (0, 0, 0) else {}
-        todo.extend(n for n in rhs[m] if n not in rhs)
-    rhs.setdefault((0, 0, 0), {})
-    monomials = tuple(sorted(rhs, key=lambda m: (weight(m), m[0] + 2 * m[2], m[0], m[2])))
-    index = {m: n for n, m in enumerate(monomials)}
-    A = sp.zeros(len(monomials), len(monomials))
-    for m, terms in rhs.items():
-        for n, coeff in terms.items():
-            A[index[m], index[n]] += coeff
-    return monomials, A
+    from . import hierarchy
+
+    return hierarchy.moment_equations() if targets is None else hierarchy.moment_equations(targets)
 
 
-@cache
-def _numeric_system():
-    monomials, A = moment_equations()
-    A_fn = sp.lambdify((a, b, c, delta1, delta2, mu), A, modules="numpy")
-    return monomials, A_fn
+def stationary_moments_symbolic() -> dict[str, Any]:
+    """Stationary mean, variance and third central moment of theta, and the rate of
+    Var Theta(s) ~ rate / s, as sympy closed forms (see `theory.hierarchy`)."""
+    from . import hierarchy
+
+    return hierarchy.stationary_moments_symbolic()
 
 
 def _gaussian_raw_moments(mean: float, var: float, order: int) -> np.ndarray:
@@ -144,20 +107,6 @@ def _gaussian_raw_moments(mean: float, var: float, order: int) -> np.ndarray:
     for n in range(2, order + 1):
         m[n] = mean * m[n - 1] + (n - 1) * var * m[n - 2]
     return m
-
-
-def _check_param(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and not v > 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if nonneg and not v >= 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return v
 
 
 def _propagate(A: np.ndarray, x0: np.ndarray, s: np.ndarray, *, taylor_terms: int = 30):
@@ -239,28 +188,26 @@ class NonlinearStationary:
     Theta_var_rate: float
 
 
-def _validate(a_, b_, c_, d1, d2, sigma0_2, phi0_var):
-    a_ = _check_param("a", a_, positive=True)
-    b_ = _check_param("b", b_)
-    c_ = _check_param("c", c_, positive=True)
-    d1 = _check_param("delta1", d1, nonneg=True)
-    d2 = _check_param("delta2", d2, nonneg=True)
-    sigma0_2 = _check_param("sigma0_2", sigma0_2, nonneg=True)
-    if phi0_var is None:
-        phi0_var = d2**2 / c_
-    phi0_var = _check_param("phi0_var", phi0_var, nonneg=True)
-    return a_, b_, c_, d1, d2, sigma0_2, phi0_var
+def _model(
+    where: str, params: ModelParams | None, kw: dict[str, Any], defaults: dict[str, Any]
+) -> ModelParams:
+    """The `ModelParams` given, or one built from the keywords (validated once, there)."""
+    p = resolve_params(where, params, kw, tuple(k for k in kw if k not in defaults))
+    if p is not None:
+        return p
+    return ModelParams(**{**kw, **{k: v for k, v in defaults.items() if kw[k] is None}})
 
 
 def nonlinear_moments(
     s: Any,
+    params: ModelParams | None = None,
     *,
-    a: float,
-    b: float,
-    c: float,
-    delta1: float,
-    delta2: float,
-    sigma0_2: float,
+    a: float | None = None,
+    b: float | None = None,
+    c: float | None = None,
+    delta1: float | None = None,
+    delta2: float | None = None,
+    sigma0_2: float | None = None,
     phi0_var: float | None = None,
 ) -> NonlinearMoments:
     """Exact moments of the nonlinear model `cou1`, `cou2` (beyond the paper).
@@ -275,12 +222,16 @@ def nonlinear_moments(
 
     **Arguments:**
     - `s`: arc lengths >= 0 (any shape; the result arrays have the same shape).
+    - `params`: a `ModelParams`, or else the keywords below (not both).
     - `a` (> 0), `b` (any sign), `c` (> 0): rates and coupling of `cou1`, `cou2`.
     - `delta1`, `delta2` (>= 0): noise amplitudes Delta_1, Delta_2 (`white`).
     - `sigma0_2` (>= 0): variance of theta_0.
     - `phi0_var` (>= 0): variance of phi_0; default Delta_2^2 / c (phi stationary).
     """
-    a_, b_, c_, d1, d2, sigma0_2, phi0_var = _validate(a, b, c, delta1, delta2, sigma0_2, phi0_var)
+    kw = dict(a=a, b=b, c=c, delta1=delta1, delta2=delta2, sigma0_2=sigma0_2, phi0_var=phi0_var)
+    p = _model("nonlinear_moments", params, kw, {"phi0_var": None})
+    a_, b_, c_, d1, d2 = p.a, p.b, p.c, p.delta1, p.delta2
+    sigma0_2, phi0_var = p.sigma0_2, p.phi0_var
     s_arr = np.asarray(s, dtype=float)
     if np.any(np.isnan(s_arr)):
         raise ValueError("s must not contain NaN")
@@ -292,7 +243,9 @@ def nonlinear_moments(
     sf = s_arr.ravel()
 
     mu_st = -b_ * d2**2 / (a_ * c_)
-    monomials, A_fn = _numeric_system()
+    from .hierarchy import numeric_system
+
+    monomials, A_fn = numeric_system()
     idx = {m: n for n, m in enumerate(monomials)}
     max_i = max(m[0] for m in monomials)
     max_j = max(m[1] for m in monomials)
@@ -301,9 +254,10 @@ def nonlinear_moments(
     sp_ = np.where(pos, sf, 1.0)
 
     def central(mu_: float):
-        """Mean, variance, third central moment of theta and Theta with shift mu_."""
-        A = np.asarray(A_fn(a_, b_, c_, d1, d2, mu_), dtype=float)
-        th0 = _gaussian_raw_moments(-mu_, sigma0_2, max_i)  # theta'_0 = theta_0 - mu
+        """Mean, variance, third central moment of the forcing parts F, F_I / s, shift mu_."""
+        # delta1 = 0 and theta_0 = 0: the hierarchy of the forcing part alone
+        A = np.asarray(A_fn(a_, b_, c_, 0.0, d2, mu_), dtype=float)
+        th0 = _gaussian_raw_moments(-mu_, 0.0, max_i)  # theta'_0 = 0 - mu
         x0 = np.array([th0[i] * ph0[j] if k == 0 else 0.0 for i, j, k in monomials])
         X = _propagate(A, x0, sf)
         t1, t2, t3 = (X[idx[(n, 0, 0)]] for n in (1, 2, 3))
@@ -313,6 +267,11 @@ def nonlinear_moments(
             (J1 + mu_, J2 - J1**2, J3 - 3 * J1 * J2 + 2 * J1**3),
         )
 
+    # theta is linear in (theta_0, W_1) given phi: theta = e^{-as} theta_0 + (OU noise) + F
+    # with the forcing F = -b int e^{-a(s-u)} phi(u)^2 du independent of the Gaussian part
+    # (likewise I).  Mean and third cumulant are those of F, the variance is the linear
+    # one (`thcor` at s = s', `Thvar`) plus Var F.  Forming the central moments of F alone
+    # avoids the cancellation of E[theta^3] ~ 3 sigma_0^2 E[F] ~ s against m3 ~ s^3.
     # Central moments from raw ones cancel like |mean - shift|^3 / m3: take, per s and per
     # variable, the shift (0 or the stationary mean) nearer to the mean at that s -- 0 for
     # short bridges (theta_0 has mean 0), mu_st for long ones.
@@ -323,10 +282,12 @@ def nonlinear_moments(
         theta_stats = tuple(np.where(use, x, y) for x, y in zip(theta_st, theta_stats, strict=True))
         use = np.abs(Theta_st[0] - mu_st) < np.abs(Theta_stats[0])
         Theta_stats = tuple(np.where(use, x, y) for x, y in zip(Theta_st, Theta_stats, strict=True))
+    lin = {"a": a_, "sigma_eq2": d1 * d1 / a_, "sigma0_2": sigma0_2}
     theta_mean, theta_var, theta_m3 = theta_stats
+    theta_var = link_angle_variance(sf, **lin) + theta_var
     # s = 0: theta(0) = Theta(0) = theta_0 ~ N(0, sigma0_2), exactly
     Theta_mean = np.where(pos, Theta_stats[0], 0.0)
-    Theta_var = np.where(pos, Theta_stats[1], sigma0_2)
+    Theta_var = np.where(pos, mean_angle_variance(sf, **lin) + Theta_stats[1], sigma0_2)
     Theta_m3 = np.where(pos, Theta_stats[2], 0.0)
     theta_mean = np.where(pos, theta_mean, 0.0)
     theta_var = np.where(pos, theta_var, sigma0_2)
@@ -346,57 +307,14 @@ def nonlinear_moments(
     )
 
 
-@cache
-def stationary_moments_symbolic() -> dict[str, sp.Expr]:
-    """Stationary mean, variance and third central moment of theta (sympy closed forms).
-
-    Solves the stationary equations A m = 0 of the (theta, phi) part of the hierarchy
-    (unshifted variables, mu = 0) exactly with sympy (forward substitution), and adds the
-    rate 2 D of Var Theta(s) ~ 2 D / s, D = int_0^oo Cov_st(theta(0), theta(t)) dt, from
-    the stationary moments and the weight-2 block of the hierarchy (conditional means).
-    """
-    targets = ((1, 0, 0), (2, 0, 0), (3, 0, 0))
-    monomials, A = moment_equations(targets)
-    A = A.subs(mu, 0)
-    # A is lower triangular in this ordering with diagonal -(a i + c j) != 0 except for
-    # m_000 = 1 (no I moments in this closure): solve A m = 0 by forward substitution
-    sol: dict[tuple[int, int, int], sp.Expr] = {}
-    for r, mon in enumerate(monomials):
-        if mon == (0, 0, 0):
-            sol[mon] = sp.Integer(1)
-            continue
-        rest = sum((A[r, k] * sol[monomials[k]] for k in range(r)), sp.Integer(0))
-        sol[mon] = sp.cancel(-rest / A[r, r])
-    m1, m2, m3 = (sp.factor(sol[(n, 0, 0)]) for n in (1, 2, 3))
-    var = sp.factor(sp.simplify(m2 - m1**2))
-    m3c = sp.factor(sp.simplify(m3 - 3 * m1 * m2 + 2 * m1**3))
-    # D = int_0^oo Cov_st(theta(0), theta(t)) dt from the same hierarchy: the centred
-    # conditional means y = (phi^2 - <phi^2>, theta - <theta>) obey dy/dt = M y (the
-    # weight-2 block of A), so int_0^oo E[y(t) | y(0)] dt = -M^{-1} y(0) and
-    # D = (-M^{-1})[theta, :] . (Cov_st(theta, phi^2), Var_st theta).
-    idx = {mm: r for r, mm in enumerate(monomials)}
-    blk = [idx[(0, 2, 0)], idx[(1, 0, 0)]]
-    M = sp.Matrix(2, 2, lambda r, k: A[blk[r], blk[k]])
-    cov_theta_phi2 = sol[(1, 2, 0)] - m1 * sol[(0, 2, 0)]
-    D = (-M.inv())[1, :] * sp.Matrix([cov_theta_phi2, var])
-    rate = sp.factor(sp.simplify(2 * D[0]))
-    return {
-        "theta_mean": m1,
-        "theta_var": var,
-        "theta_m3": m3c,
-        "Theta_var_rate": rate,
-    }
-
-
-@cache
-def _stationary_fn():
-    exprs = stationary_moments_symbolic()
-    keys = ("theta_mean", "theta_var", "theta_m3", "Theta_var_rate")
-    return keys, sp.lambdify((a, b, c, delta1, delta2), [exprs[k] for k in keys], "math")
-
-
 def nonlinear_stationary(
-    *, a: float, b: float, c: float, delta1: float, delta2: float
+    params: ModelParams | None = None,
+    *,
+    a: float | None = None,
+    b: float | None = None,
+    c: float | None = None,
+    delta1: float | None = None,
+    delta2: float | None = None,
 ) -> NonlinearStationary:
     """Stationary statistics of `cou1`, `cou2` (s -> infinity), from the exact hierarchy.
 
@@ -404,7 +322,11 @@ def nonlinear_stationary(
     Var theta = Delta_1^2 / a + 2 b^2 Delta_2^4 / (a c^2 (a + 2 c)).
     See `NonlinearStationary` for the fields.
     """
-    a_, b_, c_, d1, d2, _, _ = _validate(a, b, c, delta1, delta2, 0.0, None)
-    keys, fn = _stationary_fn()
+    kw = dict(a=a, b=b, c=c, delta1=delta1, delta2=delta2, sigma0_2=None)
+    p = _model("nonlinear_stationary", params, kw, {"sigma0_2": 0.0})  # sigma0_2: unused
+    a_, b_, c_, d1, d2 = p.a, p.b, p.c, p.delta1, p.delta2
+    from .hierarchy import stationary_fn
+
+    keys, fn = stationary_fn()
     vals = fn(a_, b_, c_, d1, d2)
     return NonlinearStationary(**{k: float(v) for k, v in zip(keys, vals, strict=True)})
