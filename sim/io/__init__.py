@@ -7,7 +7,7 @@ LAMMPS local dumps and tables, with normal forces), `gsd` (HOOMD/OVITO GSD), `ex
 spheres by a stated rule (`choose_base`), and `convert` turns a frame into a `Packing`
 (`to_packing`, `read_packing`: base, floor, contact checks, supporting triplets).
 `analysis` is the bridge analysis of a whole file or run (`analyze_file`, what
-`bridgestat analyze` writes) and `outputs` checks output paths before any work.
+`bridgestat analyze` writes).
 `formats` re-exports the readers and writers under the former single module's name.
 """
 
@@ -34,8 +34,5 @@ from .frame import FormatError as FormatError
 from .gsd import read_gsd as read_gsd
 from .gsd import write_gsd as write_gsd
 from .lammps import read_lammps_dump as read_lammps_dump
-from .outputs import OutputPathError as OutputPathError
-from .outputs import check_output_file as check_output_file
-from .outputs import prepare_output_folder as prepare_output_folder
 from .table import BASE_FLAG_NAMES as BASE_FLAG_NAMES
 from .table import read_csv as read_csv

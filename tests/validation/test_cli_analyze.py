@@ -262,24 +262,36 @@ def test_analyze_refuses_bad_base_options(tmp_path, capsys, extra, message):
 def test_analyze_checks_outputs_before_work(tmp_path, capsys, monkeypatch):
     import sim.io
 
-    def never(*a, **k):  # the analysis must not start
-        raise AssertionError("analysis ran before the output check")
-
-    monkeypatch.setattr(sim.io, "analyze_file", never)
+    real = sim.io.analyze_file
     p = _two_bridges()
     dump = tmp_path / "pour.dump"
     write_lammps_dump(dump, p, ids=1 + np.arange(p.n), frames=1)
     afile = tmp_path / "a_file"
     afile.write_text("x")
+
+    def never(*a, **k):  # the analysis must not start
+        raise AssertionError("analysis ran before the output check")
+
+    monkeypatch.setattr(sim.io, "analyze_file", never)
+    (tmp_path / "res").mkdir()
+    (tmp_path / "res" / "summary.json").mkdir()
     cases = [
-        ("/proc/x", "cannot create the folder"),
-        (str(afile), "is a file; an output folder is expected"),
-        (str(tmp_path / "missing" / "res"), "does not exist"),
+        ("/proc/x", "cannot write in /proc"),
+        (str(afile), "is a file, not a folder"),
         (str(afile / "res"), "is a file, not a folder"),
+        (str(tmp_path / "res"), "summary.json is a folder, not a file"),
     ]
     for out, message in cases:
         assert main(["analyze", str(dump), "--out", out]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err, (out, err)
-    assert not (tmp_path / "missing").exists()
-    assert sorted(x.name for x in tmp_path.iterdir()) == ["a_file", "pour.dump"]
+    # missing folders are created, but only once the work is done
+    monkeypatch.setattr(sim.io, "analyze_file", real)
+    nested = tmp_path / "new" / "deeper"
+    trunc = tmp_path / "t.dump"
+    trunc.write_text("\n".join(dump.read_text().splitlines()[:-1]) + "\n")
+    assert main(["analyze", str(trunc), "--out", str(nested)]) == 2
+    assert "truncated" in capsys.readouterr().err
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["a_file", "pour.dump", "res", "t.dump"]
+    assert main(["analyze", str(dump), "--out", str(nested)]) == 0
+    assert (nested / "summary.json").exists()

@@ -41,7 +41,7 @@ def test_format_from_the_extension(tmp_path, run_file):
         (["--format", "xyz", "--out", "x.gsd"], "--format xyz does not fit --out"),
         (["--out", "x.dat"], "cannot tell the format from the extension '.dat'"),
         (["--out", "/proc/x.gsd"], "cannot write in /proc"),
-        (["--out", "missing/x.gsd"], "the folder missing does not exist"),
+        (["--out", "missing/x.gsd"], "folder missing does not exist"),
     ],
 )
 def test_bad_outputs_are_refused(tmp_path, capsys, monkeypatch, run_file, args, message):
@@ -63,5 +63,5 @@ def test_existing_output_is_kept(tmp_path, capsys, run_file):
     assert out.read_bytes() == b"keep"
     (tmp_path / "d.gsd").mkdir()
     assert main(["export", str(path), "--out", str(tmp_path / "d.gsd")]) == 2
-    assert "is a folder; give a file name" in capsys.readouterr().err
+    assert "is a folder, not a file" in capsys.readouterr().err
     assert sorted(x.name for x in tmp_path.iterdir()) == ["c.gsd", "d.gsd", "run.h5"]

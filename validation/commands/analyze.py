@@ -22,7 +22,8 @@ flags. Writes DIR/bridges.csv (one row per bridge, `sim.BridgeCatalogue.table`; 
 fraction_in_bridges, linear_fraction, Z, spheres without a triplet, counts by size,
 base_rule, n_base, contacts_from, support_heights, ...; for runs an aggregate over
 configurations plus one entry per configuration). The output folder is checked before
-any work; existing outputs are never overwritten unless --force is given.
+any work (`validation.outputs`; missing folders are created after the work); existing
+outputs are never overwritten unless --force is given.
 """
 
 from __future__ import annotations
@@ -218,30 +219,34 @@ def _fail(message: object) -> int:
     return 2
 
 
+def _check_outputs(out: Path, names: tuple[str, ...], force: bool) -> None:
+    """The output folder and its files, before any work (`validation.outputs`)."""
+    from validation.outputs import OutputPathError, check_output_dir
+
+    check_output_dir(out)
+    for name in names:
+        if (out / name).is_dir():
+            raise OutputPathError(f"--out {out}: {out / name} is a folder, not a file")
+    existing = [str(out / n) for n in names if (out / n).exists()]
+    if existing and not force:
+        raise OutputPathError(f"{', '.join(existing)} exist(s); pass --force to overwrite")
+
+
 def run(args: argparse.Namespace) -> int:
     import sim.io
 
     src = Path(args.file)
-    try:
-        options = options_from_args(args)
-    except ValueError as exc:
-        return _fail(exc)
-    if not src.exists():
-        return _fail(f"{src}: no such file")
+    out = Path(args.out)
     names = ("bridges.csv", "summary.json")
     try:
-        folder = sim.io.prepare_output_folder(args.out, names, force=args.force)
-    except ValueError as exc:
-        return _fail(exc)
-    try:
+        options = options_from_args(args)
+        if not src.exists():
+            raise FileNotFoundError(f"{src}: no such file")
+        _check_outputs(out, names, args.force)
         result = sim.io.analyze_file(src, options, progress=True)
     except (ValueError, FileNotFoundError, OSError) as exc:
-        folder.discard()
         return _fail(exc)
-    except BaseException:  # interrupted or a bug: leave no empty folder behind
-        folder.discard()
-        raise
-    out = folder.path
+    out.mkdir(parents=True, exist_ok=True)  # only now: a refused command leaves no folder
     targets = [out / n for n in names]
     summary = result.summary
     csv_tmp = out / ".bridges.csv.tmp"

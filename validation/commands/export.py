@@ -87,14 +87,16 @@ def properties(packing, *, bridges: bool = True) -> dict:  # noqa: ANN001
 def run(args: argparse.Namespace) -> int:
     try:
         import sim
-        import sim.io
         from sim.chains.store import RunFileError
+        from validation.outputs import check_output_file
 
         out = Path(args.out)
         fmt = output_format(out, args.format)
         if not Path(args.run_file).exists():
             raise FileNotFoundError(f"{args.run_file}: no such file")
-        sim.io.check_output_file(out, force_hint=None)
+        check_output_file(out)
+        if out.exists():
+            raise FileExistsError(f"--out {out} exists; nothing is overwritten")
         run_ = sim.load_run(args.run_file)
         if len(run_) == 0:
             raise ValueError(f"{args.run_file}: no configuration stored yet")
