@@ -66,14 +66,8 @@ def properties(packing, *, bridges: bool = True) -> dict:  # noqa: ANN001
         "is_base": packing.is_base.astype(np.int32),
         "stable": packing.stable.astype(np.int32),
     }
-    find_bridges = getattr(sim, "find_bridges", None)
-    if find_bridges is None:
-        try:
-            from sim.bridges import find_bridges
-        except ImportError:
-            find_bridges = None
-    if bridges and find_bridges is not None:
-        cat = find_bridges(packing)
+    if bridges:
+        cat = sim.find_bridges(packing)
         labels = np.asarray(cat.labels, dtype=np.int32)
         sizes = np.zeros(packing.n, dtype=np.int32)
         if len(cat):
