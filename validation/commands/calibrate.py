@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from validation.commands.simulate import _list, add_params_arguments, params_from_args
+from validation.commands.simulate import add_params_arguments, comma_list, params_from_args
 
 HELP = "Measure the steady-state volume fraction Phi(A) against shaking amplitude"
 
@@ -22,7 +22,7 @@ HELP = "Measure the steady-state volume fraction Phi(A) against shaking amplitud
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n", type=int, required=True, help="mobile spheres")
     parser.add_argument(
-        "--amplitudes", type=_list(float), required=True, help="comma list of amplitudes A"
+        "--amplitudes", type=comma_list(float), required=True, help="comma list of amplitudes A"
     )
     parser.add_argument("--cycles", type=int, default=150, help="cycles per amplitude")
     parser.add_argument("--seed", type=int, default=0, help="seed of deposit and cycles")
@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="local processes")
     parser.add_argument("--out", help="directory for calibration.json/.csv/.png/.pdf")
     parser.add_argument(
-        "--target", type=_list(float), help="also print the amplitude for these Phi targets"
+        "--target", type=comma_list(float), help="also print the amplitude for these Phi targets"
     )
     add_params_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")

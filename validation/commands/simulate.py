@@ -34,7 +34,9 @@ HELP = "Run steady-state restructuring chains and store configurations (HDF5)"
 DEFAULT_CALIBRATION_AMPLITUDES = "0.05,0.1,0.15,0.2,0.3"
 
 
-def _list(kind: type) -> Any:
+def comma_list(kind: type) -> Any:
+    """An argparse type: a comma-separated list of `kind` values."""
+
     def parse(text: str) -> list[Any]:
         try:
             vals = [kind(v) for v in text.split(",") if v.strip()]
@@ -120,12 +122,12 @@ def params_from_args(args: argparse.Namespace) -> Any:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--n", type=_list(int), help="mobile spheres (comma list: ensemble)")
+    parser.add_argument("--n", type=comma_list(int), help="mobile spheres (comma list: ensemble)")
     ctrl = parser.add_mutually_exclusive_group()
-    ctrl.add_argument("--phi", type=_list(float), help="target bulk volume fraction(s)")
-    ctrl.add_argument("--amplitude", type=_list(float), help="shaking amplitude(s) A")
+    ctrl.add_argument("--phi", type=comma_list(float), help="target bulk volume fraction(s)")
+    ctrl.add_argument("--amplitude", type=comma_list(float), help="shaking amplitude(s) A")
     parser.add_argument("--configs", type=int, help="configurations to store per chain")
-    parser.add_argument("--seed", type=_list(int), help="master seed(s) (>= 0)")
+    parser.add_argument("--seed", type=comma_list(int), help="master seed(s) (>= 0)")
     parser.add_argument("--out", required=True, help="run file (.h5); a directory for ensembles")
     parser.add_argument("--lx", type=float, help="cell width (default from N)")
     parser.add_argument("--ly", type=float, help="cell depth (default from N)")
@@ -147,8 +149,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration", help="calibration table (JSON) for --phi")
     parser.add_argument(
         "--calibration-amplitudes",
-        type=_list(float),
-        default=_list(float)(DEFAULT_CALIBRATION_AMPLITUDES),
+        type=comma_list(float),
+        default=comma_list(float)(DEFAULT_CALIBRATION_AMPLITUDES),
         help=f"amplitudes measured when a calibration is needed ({DEFAULT_CALIBRATION_AMPLITUDES})",
     )
     parser.add_argument(
