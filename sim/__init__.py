@@ -8,7 +8,7 @@ The package is organised in rooms, each owning one concern:
   restructuring cycle, invariants);
 - `sim.chains`: steady-state chains, calibration, ensembles and the HDF5 run file;
 - `sim.bridges`: supporting-triplet inference, bridge identification and geometry;
-- `sim.io`: readers and writers of other codes' files.
+- `sim.io`: readers and writers of other codes' files, and the bridge analysis of a file.
 
 Rooms import the shared modules and rooms below them (chains -> engine; io -> bridges),
 never the package `sim` itself. Public API (explicit re-exports only).
@@ -25,9 +25,11 @@ from . import chains as chains
 from . import engine as engine
 from . import io as io
 from . import observables as observables
+from .engine.cells import SystemSizeError as SystemSizeError
 from .engine.deposit import deposit as deposit
 from .engine.deposit import random_base as random_base
 from .engine.invariants import CheckReport as CheckReport
+from .engine.invariants import OverlapError as OverlapError
 from .engine.invariants import PackingInvariantError as PackingInvariantError
 from .engine.invariants import check_packing as check_packing
 from .engine.restructure import CycleInfo as CycleInfo
@@ -39,6 +41,7 @@ from .observables import contacts as contacts
 from .observables import coordination as coordination
 from .observables import mutual_fraction as mutual_fraction
 from .observables import mutual_pairs as mutual_pairs
+from .observables import support_heights as support_heights
 from .observables import volume_fraction as volume_fraction
 
 # isort: split
@@ -69,11 +72,12 @@ from .bridges.catalogue import BridgeCatalogue as BridgeCatalogue
 from .bridges.catalogue import find_bridges as find_bridges
 from .bridges.triplets import TripletReport as TripletReport
 from .bridges.triplets import infer_supports as infer_supports
-from .io.formats import ExternalFrame as ExternalFrame
-from .io.formats import FormatError as FormatError
-from .io.formats import read_contacts as read_contacts
-from .io.formats import read_frame as read_frame
-from .io.formats import read_packing as read_packing
-from .io.formats import to_packing as to_packing
-from .io.formats import write_extxyz as write_extxyz
-from .io.formats import write_gsd as write_gsd
+from .io.contacts import read_contact_forces as read_contact_forces
+from .io.contacts import read_contacts as read_contacts
+from .io.convert import read_packing as read_packing
+from .io.convert import to_packing as to_packing
+from .io.dispatch import read_frame as read_frame
+from .io.extxyz import write_extxyz as write_extxyz
+from .io.frame import ExternalFrame as ExternalFrame
+from .io.frame import FormatError as FormatError
+from .io.gsd import write_gsd as write_gsd
