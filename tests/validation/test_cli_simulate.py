@@ -90,6 +90,7 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
         (["--n", "-5", "--amplitude", "0.3"], "n (number of spheres)"),
         (["--n", "100000000", "--amplitude", "0.3"], "n (number of spheres)"),
         (["--n", "250", "--amplitude", "-1"], "amplitude"),
+        (["--n", "250", "--amplitude", "1e6"], "amplitude"),  # RestructureParams bounds A
         (["--n", "250", "--phi", "0.95"], "phi (target volume fraction)"),
         (["--n", "250", "--amplitude", "0.3", "--every", "0"], "every"),
         (["--n", "250", "--amplitude", "0.3", "--param", "colour=3"], "colour"),
