@@ -189,6 +189,8 @@ def markdown(analysis: Analysis, meta: dict[str, Any] | None = None) -> str:
     for k in ("preset", "n_spheres", "configs_per_phi", "phis", "seed", "n_boot", "runs"):
         if k in meta:
             lines.append(f"- {k}: {meta[k]}")
+    for run, digest in (meta.get("run_sha256") or {}).items():
+        lines.append(f"- SHA-256 of {run}: `{digest}`")
     lines += [f"- reference Φ (single-Φ figures): {analysis.reference_phi:g}", ""]
     lines += [
         "| quantity | paper | ours | n_σ | status | role | fit quality | figure |",
