@@ -4,7 +4,7 @@ Public API (explicit re-exports only).
 """
 
 # isort: split
-# --- estimators, figures, report, reproduce ---
+# --- estimators (fits), quantities, figures, report, reproduce, paper ---
 from . import analysis as analysis
 from . import figures as figures
 from . import fits as fits
@@ -20,6 +20,9 @@ from .fits import Estimate as Estimate
 from .fits import Fit as Fit
 from .fits import FitError as FitError
 from .fits import bootstrap_fit as bootstrap_fit
+from .outputs import OutputPathError as OutputPathError
+from .paper import write_paper as write_paper
+from .paper import write_pdf_report as write_pdf_report
 from .quantities import PAPER_NUMBERS as PAPER_NUMBERS
 from .quantities import QUANTITIES as QUANTITIES
 from .quantities import PaperNumber as PaperNumber
