@@ -8,7 +8,7 @@ The package is organised in rooms, each owning one concern:
   restructuring cycle, invariants);
 - `sim.chains`: steady-state chains, calibration, ensembles and the HDF5 run file;
 - `sim.bridges`: supporting-triplet inference, bridge identification and geometry;
-- `sim.io`: readers and writers of other codes' files.
+- `sim.io`: readers and writers of other codes' files, and the bridge analysis of a file.
 
 Rooms import the shared modules and rooms below them (chains -> engine; io -> bridges),
 never the package `sim` itself. Public API (explicit re-exports only).
@@ -25,9 +25,11 @@ from . import chains as chains
 from . import engine as engine
 from . import io as io
 from . import observables as observables
+from .engine.cells import SystemSizeError as SystemSizeError
 from .engine.deposit import deposit as deposit
 from .engine.deposit import random_base as random_base
 from .engine.invariants import CheckReport as CheckReport
+from .engine.invariants import OverlapError as OverlapError
 from .engine.invariants import PackingInvariantError as PackingInvariantError
 from .engine.invariants import check_packing as check_packing
 from .engine.restructure import CycleInfo as CycleInfo
@@ -39,26 +41,30 @@ from .observables import contacts as contacts
 from .observables import coordination as coordination
 from .observables import mutual_fraction as mutual_fraction
 from .observables import mutual_pairs as mutual_pairs
+from .observables import support_heights as support_heights
 from .observables import volume_fraction as volume_fraction
 
 # isort: split
 # --- chains, store, ensembles, export ---
-from .chains.calibrate import CalibrationTable as CalibrationTable
-from .chains.calibrate import amplitude_for_phi as amplitude_for_phi
 from .chains.calibrate import calibrate as calibrate
+from .chains.calibration_table import CalibrationTable as CalibrationTable
+from .chains.calibration_table import amplitude_for_phi as amplitude_for_phi
 from .chains.chain import SteadyStateError as SteadyStateError
-from .chains.chain import autocorrelation_time as autocorrelation_time
-from .chains.chain import block_mean_error as block_mean_error
-from .chains.chain import default_cell as default_cell
-from .chains.chain import detect_steady_state as detect_steady_state
 from .chains.chain import run_chain as run_chain
 from .chains.chain import summarize_run as summarize_run
 from .chains.ensemble import expand_sweep as expand_sweep
 from .chains.ensemble import load_sweep as load_sweep
 from .chains.ensemble import run_ensemble as run_ensemble
+from .chains.spec import ChainSpec as ChainSpec
+from .chains.spec import SamplingPolicy as SamplingPolicy
+from .chains.spec import SteadyStateRule as SteadyStateRule
+from .chains.spec import default_cell as default_cell
 from .chains.store import Run as Run
 from .chains.store import RunFileError as RunFileError
 from .chains.store import load_run as load_run
+from .chains.timeseries import autocorrelation_time as autocorrelation_time
+from .chains.timeseries import block_mean_error as block_mean_error
+from .chains.timeseries import detect_steady_state as detect_steady_state
 
 # isort: split
 # --- bridges, geometry, readers for other codes ---
@@ -66,11 +72,12 @@ from .bridges.catalogue import BridgeCatalogue as BridgeCatalogue
 from .bridges.catalogue import find_bridges as find_bridges
 from .bridges.triplets import TripletReport as TripletReport
 from .bridges.triplets import infer_supports as infer_supports
-from .io.formats import ExternalFrame as ExternalFrame
-from .io.formats import FormatError as FormatError
-from .io.formats import read_contacts as read_contacts
-from .io.formats import read_frame as read_frame
-from .io.formats import read_packing as read_packing
-from .io.formats import to_packing as to_packing
-from .io.formats import write_extxyz as write_extxyz
-from .io.formats import write_gsd as write_gsd
+from .io.contacts import read_contact_forces as read_contact_forces
+from .io.contacts import read_contacts as read_contacts
+from .io.convert import read_packing as read_packing
+from .io.convert import to_packing as to_packing
+from .io.dispatch import read_frame as read_frame
+from .io.extxyz import write_extxyz as write_extxyz
+from .io.frame import ExternalFrame as ExternalFrame
+from .io.frame import FormatError as FormatError
+from .io.gsd import write_gsd as write_gsd

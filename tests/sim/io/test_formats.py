@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sim import FormatError, Packing, find_bridges, read_contacts, read_frame, to_packing
-from sim.io.formats import detect_format, read_packing, write_extxyz, write_gsd
+from sim.io import detect_format, read_packing, write_extxyz, write_gsd
 from tests.sim.bridge_builders import (
     as_packing,
     loop_bridge,
@@ -166,7 +166,9 @@ def test_errors_name_the_problem(tmp_path, bridge_packing):
     pts[2] = pts[3] + [0.3, 0.0, 0.0]
     ov = tmp_path / "ov.dump"
     write_lammps_dump(ov, p.replace(points=pts), ids=ids, frames=1)
-    with pytest.raises(FormatError, match=r"particles 3 and 4 \(file ids\) overlap by 0\.7"):
+    with pytest.raises(
+        FormatError, match=r"particles 3 and 4 \(file ids, lines \d+ and \d+\) overlap by 0\.7"
+    ):
         to_packing(read_frame(ov))
     to_packing(read_frame(ov), overlap_tol=0.8)  # tolerated when asked
     # a frame that does not exist
