@@ -12,10 +12,11 @@ of the figures:
 - `base_extension`: ``fig8``,
 - `orientation`: ``figgauss``, ``figvar`` (`Thvar`),
 - `diameters`: ``figzed`` (`zed`), `phi_dependence`: ``figphi``,
-- `orientation`: ``fignonlin`` (the nonlinear model), ``figazimuth``.
+- `nonlinear`: ``fignonlin`` (the nonlinear model), `azimuth`: ``figazimuth``.
 """
 
 # isort: split
+from .azimuth import AZIMUTH as AZIMUTH
 from .base import Fitting as Fitting
 from .base import PaperNumber as PaperNumber
 from .base import Quantity as Quantity
@@ -27,9 +28,8 @@ from .diameters import LINEAR_EXTENTS as LINEAR_EXTENTS
 from .lengths import ALL_SIZES as ALL_SIZES
 from .lengths import COMPLEX_DOMINANCE as COMPLEX_DOMINANCE
 from .lengths import LINEAR_LENGTHS as LINEAR_LENGTHS
+from .nonlinear import NONLINEAR_MODEL as NONLINEAR_MODEL
 from .orientation import ANGLE_VARIANCE as ANGLE_VARIANCE
-from .orientation import AZIMUTH as AZIMUTH
-from .orientation import NONLINEAR_MODEL as NONLINEAR_MODEL
 from .orientation import THETA_DISTRIBUTION as THETA_DISTRIBUTION
 from .packing import PACKING as PACKING
 from .phi_dependence import PHI_DEPENDENCE as PHI_DEPENDENCE

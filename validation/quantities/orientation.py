@@ -1,7 +1,5 @@
-"""Orientation of linear bridges: <Theta^2>(n) with the fit of `Thvar` (figvar), the
-sin-corrected half-Gaussian of Theta at one size (figgauss), the nonlinear model on the
-moments of Theta(n) (fignonlin, beyond the paper) and the flatness of the azimuth of the
-main axis (figazimuth)."""
+"""Orientation of linear bridges: <Theta^2>(n) with the fit of `Thvar` (figvar) and the
+sin-corrected half-Gaussian of Theta at one size (figgauss)."""
 
 from __future__ import annotations
 
@@ -17,10 +15,8 @@ from validation.fits import (
     Fit,
     FitError,
     angle_variance_profile,
-    azimuth_flatness,
     bootstrap_fit,
     fit_half_gaussian_sin,
-    fit_nonlinear_moments,
     fit_thvar,
     raw_angle_moments,
     s_of_n,
@@ -38,7 +34,6 @@ from .base import (
     value_label,
 )
 
-#: the estimates of the Thvar fits (stationary term, full form)
 _THVAR_KEYS = ("sigma_eq2", "a", "sigma_eq2_full", "a_full", "sigma0_2_full")
 
 
@@ -404,186 +399,5 @@ class ThetaDistribution(Quantity):
         ax.legend(fontsize=8)
 
 
-@dataclasses.dataclass(frozen=True)
-class NonlinearFits:
-    """fignonlin at the reference Phi: the nonlinear model (b != 0) and the linear one."""
-
-    nonlinear: Fit | None
-    linear: Fit | None
-
-
-class NonlinearModel(Quantity):
-    """fignonlin (beyond the paper): mean, variance and third central moment of Theta(n)
-    at the reference Phi fitted with the nonlinear model (b != 0, exact moments) and the
-    linear one (b = 0); analytic errors only (no bootstrap). Runs when
-    ``options.nonlinear``."""
-
-    label = "fignonlin"
-    caption = (
-        "Beyond the paper: mean, variance and third central moment of $\\Theta(n)$ with "
-        "the nonlinear model ($b\\neq0$, exact moments) and the linear one ($b=0$)."
-    )
-    layout = ((1, 3), (12, 3.5))
-    numbers = (
-        PaperNumber(
-            "nonlinear_b",
-            "nonlinear coupling b (beyond the paper)",
-            None,
-            role="theory fit",
-            figure="fignonlin",
-            kind="none",
-        ),
-    )
-
-    def combine(self, analysis, pooled, fitting) -> tuple[dict[str, Estimate], Any]:
-        opt = fitting.options
-        if not opt.nonlinear:
-            return {}, None
-        lin = pooled.linear
-        at_ref = np.isclose(lin["phi_target"].astype(float), analysis.reference_phi)
-        lr = {k: v[at_ref] for k, v in lin.items()}
-        head: dict[str, Estimate] = {}
-        fits: dict[bool, Fit | None] = {False: None, True: None}
-        for linear_only, key in ((False, "nonlinear"), (True, "nonlinear_b0")):
-            try:
-                f = fit_nonlinear_moments(
-                    lr["n"],
-                    lr["theta"],
-                    s_offset=opt.s_offset,
-                    min_count=opt.theta_min_count,
-                    linear=linear_only,
-                )
-                fits[linear_only] = f
-                if not linear_only:
-                    head["nonlinear_b"] = Estimate(
-                        name="nonlinear_b",
-                        value=f.params["b"],
-                        stderr=f.stderr["b"],
-                        method=f.method,
-                        quality=f.quality,
-                        poor_fit=f.quality.is_poor(),
-                        n_used=f.n_used,
-                        stderr_analytic=f.stderr["b"],
-                    )
-            except (FitError, ValueError) as exc:
-                fitting.failures.append(f"{key}: {exc}")
-        if "nonlinear_b" not in head:
-            head["nonlinear_b"] = Estimate.missing("nonlinear_b", "nonlinear fit failed")
-        return head, NonlinearFits(fits[False], fits[True])
-
-    def plot(self, an, axes) -> None:
-        phi = an.reference_phi
-        r: NonlinearFits | None = an.pooled.get(self.label)
-        f = r.nonlinear if r is not None else None
-        f0 = r.linear if r is not None else None
-        if f is None and f0 is None:
-            for ax in axes:
-                note_missing(ax, "nonlinear fit")
-            return
-        mom = (f or f0).extra["moments"]
-        off = an.options.s_offset
-        nn = np.linspace(mom["n"].min(), mom["n"].max(), 100)
-        for ax, (k, lab) in zip(
-            axes,
-            (("mean", "<Θ>"), ("var", "Var Θ"), ("m3", "third central moment")),
-            strict=True,
-        ):
-            ax.errorbar(mom["n"], mom[k], yerr=mom[f"{k}_se"], fmt="o", label=f"Φ = {phi:g}")
-            for fit, style, name in ((f, "k-", "b ≠ 0"), (f0, "r--", "b = 0")):
-                if fit is None:
-                    continue
-                m = fit.extra["predict"](nn - off)
-                y = {"mean": m.Theta_mean, "var": m.Theta_var, "m3": m.Theta_m3}[k]
-                chi = fit.quality.reduced
-                ax.plot(nn, y, style, label=f"{name}: χ²/dof = {chi:.2g}")
-            ax.set_xlabel("n")
-            ax.set_ylabel(lab)
-            ax.legend(fontsize=7)
-
-
-class Azimuth(Quantity):
-    """figazimuth: deviation from flat of the azimuth of the main axis per 5-degree bin
-    (the paper: flat within 2 %), the counting noise, the first-harmonic amplitude and the
-    Rayleigh test; no bootstrap (the counting noise is the error)."""
-
-    label = "figazimuth"
-    caption = (
-        "Deviation from flat of the azimuth of the main axis per 5-degree bin, with the "
-        "counting noise and the paper's 2\\,\\% band."
-    )
-    layout = ((1, 1), (6, 3.5))
-    numbers = (
-        PaperNumber(
-            "azimuth_max_dev",
-            "azimuth: largest deviation per 5° bin",
-            0.02,
-            kind="upper_bound",
-            note="paper: flat within 2 %",
-        ),
-        PaperNumber(
-            "azimuth_dipole",
-            "azimuth: first-harmonic amplitude R = abs(<exp(iφ)>)",
-            0.0,
-            note="flat law: 0 (biased > 0 by ~1/sqrt(N)); Rayleigh test in the notes",
-        ),
-    )
-
-    def measure(self, sample, fitting) -> tuple[dict[str, Estimate], Fit | None]:
-        opt = fitting.options
-        est, f = fitting.run(
-            "azimuth",
-            lambda t: azimuth_flatness(t["azimuth"], bin_deg=opt.azimuth_bin_deg, theta=t["theta"]),
-            sample.linear,
-            names={
-                "max_rel_dev": "azimuth_max_dev",
-                "rms_rel_dev": "azimuth_rms_dev",
-                "dipole": "azimuth_dipole",
-            },
-            bootstrap=False,
-        )
-        if f is not None:
-            ray = (
-                f"Rayleigh test: z = {f.extra['rayleigh_z']:.3g}, p = {f.extra['rayleigh_p']:.2g}, "
-                f"mean direction {f.extra['mean_direction_deg']:.0f} deg; "
-                f"{f.extra['undefined']} vertical axes (azimuth undefined) left out"
-            )
-            est = {k: dataclasses.replace(v, notes=ray) for k, v in est.items()}
-        return est, f
-
-    def combine(self, analysis, pooled, fitting) -> tuple[dict[str, Estimate], Any]:
-        keys = ("azimuth_max_dev", "azimuth_rms_dev", "azimuth_dipole")
-        return from_reference(analysis, keys), None
-
-    def plot(self, an, ax) -> None:
-        drew = False
-        per_phi: Mapping[float, Fit | None] = an.results.get(self.label, {})
-        for phi in sorted(per_phi):
-            f = per_phi[phi]
-            if f is None:
-                continue
-            e = f.extra["edges"]
-            c = np.degrees(0.5 * (e[1:] + e[:-1]))
-            ax.step(
-                c,
-                100 * f.extra["rel_dev"],
-                where="mid",
-                label=f"Φ = {phi:g}, p = {f.quality.p_value:.2g}",
-            )
-            noise = 100 * f.extra["expected_rel_noise"]
-            drew = True
-        if not drew:
-            note_missing(ax, "azimuths")
-            return
-        bound = 100 * self.paper("azimuth_max_dev")
-        ax.axhspan(-noise, noise, color="gray", alpha=0.2, label="±1 counting σ")
-        ax.axhline(bound, ls="--", color="k", lw=0.8, label=f"paper: ±{bound:g} %")
-        ax.axhline(-bound, ls="--", color="k", lw=0.8)
-        ax.set_xlabel("azimuth φ (degrees)")
-        ax.set_ylabel("deviation from flat (%)")
-        ax.legend(fontsize=7)
-
-
 ANGLE_VARIANCE = AngleVariance()
 THETA_DISTRIBUTION = ThetaDistribution()
-NONLINEAR_MODEL = NonlinearModel()
-AZIMUTH = Azimuth()
