@@ -366,7 +366,60 @@ def reproduce(
         raise FileNotFoundError(f"--calibration {calibration}: no such calibration table")
     if old and not (out / "results.json").exists():
         _log(progress, f"{out}: unfinished job found; continuing it (partial outputs replaced)")
+    created = _missing_folders(out) + ([] if runs else _missing_folders(Path(runs_dir)))
     out.mkdir(parents=True, exist_ok=True)
+    try:
+        return _run_job(
+            out,
+            p,
+            options,
+            run_paths,
+            runs,
+            runs_dir,
+            seed,
+            calibration,
+            calibration_file,
+            progress,
+            make_figures,
+        )
+    except BaseException:
+        _remove_empty(created)  # a job that failed before writing anything leaves no folder
+        raise
+
+
+def _missing_folders(path: Path) -> list[Path]:
+    """The folders of ``path`` (itself and its ancestors) that do not exist yet."""
+    missing = []
+    path = path.absolute()
+    while not path.exists():
+        missing.append(path)
+        path = path.parent
+    return missing
+
+
+def _remove_empty(folders: Sequence[Path]) -> None:
+    """Remove those of ``folders`` that are empty, deepest first."""
+    for d in sorted(set(folders), key=lambda x: len(x.parts), reverse=True):
+        try:
+            d.rmdir()
+        except OSError:
+            pass
+
+
+def _run_job(
+    out: Path,
+    p: Preset,
+    options: AnalysisOptions,
+    run_paths: list[Path],
+    runs: Sequence[str | os.PathLike[str]] | None,
+    runs_dir: Any,
+    seed: int,
+    calibration: Any,
+    calibration_file: bool,
+    progress: bool,
+    make_figures: bool,
+) -> ReproduceResult:
+    """The work of `reproduce`, after every check passed."""
     t0 = time.perf_counter()
     if runs:
         _log(progress, f"analysing {len(run_paths)} stored run(s)")

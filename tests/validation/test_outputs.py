@@ -130,3 +130,24 @@ def test_bootstrap_count_in_the_library(tmp_path):
         with pytest.raises(ValueError, match="--bootstrap must be an integer >= 0"):
             fn(tmp_path / "out", preset="smoke", n_boot=-1)
     assert not (tmp_path / "out").exists()
+
+
+def test_a_job_failing_before_it_writes_leaves_no_folder(tmp_path, capsys):
+    bad = tmp_path / "calibration.json"
+    bad.write_text("{not json")
+    out = tmp_path / "new" / "out"
+    rc = main(
+        [
+            "reproduce",
+            "--preset",
+            "smoke",
+            "--out",
+            str(out),
+            "--calibration",
+            str(bad),
+            "--no-progress",
+        ]
+    )
+    assert rc == 2
+    assert "calibration" in capsys.readouterr().err
+    assert sorted(os.listdir(tmp_path)) == ["calibration.json"]
