@@ -13,6 +13,7 @@ quantity. Every choice where the paper is silent is a field of `AnalysisOptions`
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -59,6 +60,26 @@ class AnalysisOptions:
     - `reference_phi`: the volume fraction of the paper's single-Phi figures (0.58);
       the nearest one analysed is used.
     - `nonlinear`: also fit the nonlinear model to the moments of Theta(n) (fignonlin).
+
+    Conventions where the paper's text leaves a reading open (paper/CONVENTIONS.md):
+
+    - `theta_variance`: the reading of "the variance of the mean angle" per size that
+      `Thvar` is fitted to (`validation.fits.orientation.THETA_VARIANCE_MEASURES`):
+      ``sin_half_gaussian`` (sigma^2 of the sin-corrected half-Gaussian, as figgauss; the
+      default), ``raw`` (<Theta^2>), ``raw_half`` (<Theta^2>/2, the per-component
+      variance of an isotropic small tilt), ``central`` (<Theta^2> - <Theta>^2),
+      ``projected`` (the signed tilts of the main axis on the planes xz, yz, pooled).
+    - `theta_alternatives`: the other readings fitted beside it (common stationary fit,
+      keys ``sigma_eq2_<reading>``, ``a_<reading>``).
+    - `theta_n_min`, `theta_n_max`: the sizes of linear bridges in the sigma^2(n) profile
+      (2 and all); `s_offset_alt`: the second map n -> s reported as ``*_alt_s`` (None:
+      s = n when s_offset != 0, else s = n - 1).
+    - `end_to_end_rule`: the rule the table's ``end_to_end`` column was made with
+      (``graph`` or ``max``, sim.find_bridges); checked against a column of that name
+      when the table has one, and stated in the nu_all estimates.
+    - `nu_all_n_max`: the largest size in the nu_all fit (None: all).
+    - `nonlinear_signed`: also fit the nonlinear model to the signed projected tilts
+      (fignonlin, keys ``nonlinear_b_signed``, ``nonlinear_b_signed_lr``).
     """
 
     n_boot: int = 200
@@ -79,9 +100,68 @@ class AnalysisOptions:
     tail_x_min: float = 1.5
     reference_phi: float = 0.58
     nonlinear: bool = True
+    theta_variance: str = "sin_half_gaussian"
+    theta_alternatives: tuple[str, ...] = ("raw", "raw_half", "central", "projected")
+    theta_n_min: int = 2
+    theta_n_max: int | None = None
+    s_offset_alt: float | None = None
+    end_to_end_rule: str = "graph"
+    nu_all_n_max: int | None = None
+    nonlinear_signed: bool = True
 
     def __post_init__(self) -> None:
+        from .fits.orientation import THETA_VARIANCE_MEASURES
+
         check_n_boot(self.n_boot, what="AnalysisOptions.n_boot")
+        if self.theta_variance not in THETA_VARIANCE_MEASURES:
+            raise ValueError(
+                f"AnalysisOptions.theta_variance must be one of {THETA_VARIANCE_MEASURES}, "
+                f"got {self.theta_variance!r}"
+            )
+        alts = tuple(self.theta_alternatives)
+        bad = [m for m in alts if m not in THETA_VARIANCE_MEASURES or m == "sin_half_gaussian"]
+        if bad or len(set(alts)) != len(alts):
+            raise ValueError(
+                "AnalysisOptions.theta_alternatives must be distinct readings among "
+                f"{THETA_VARIANCE_MEASURES[1:]}, got {self.theta_alternatives!r}"
+            )
+        object.__setattr__(self, "theta_alternatives", alts)
+        for name in ("theta_n_min", "nu_all_n_min"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"AnalysisOptions.{name} must be an integer >= 1, got {v!r}")
+        for name, lo in (("theta_n_max", "theta_n_min"), ("nu_all_n_max", "nu_all_n_min")):
+            v = getattr(self, name)
+            if v is not None and (
+                isinstance(v, bool) or not isinstance(v, int) or v < getattr(self, lo)
+            ):
+                raise ValueError(
+                    f"AnalysisOptions.{name} must be None or an integer >= {lo}, got {v!r}"
+                )
+        for name in ("s_offset", "s_offset_alt"):
+            v = getattr(self, name)
+            if v is None and name == "s_offset_alt":
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"AnalysisOptions.{name} must be a finite number, got {v!r}")
+            if v >= self.theta_n_min:
+                raise ValueError(
+                    f"AnalysisOptions.{name} = {v:g} gives s = n - {v:g} <= 0 at the smallest "
+                    f"size theta_n_min = {self.theta_n_min}"
+                )
+        if self.end_to_end_rule not in ("graph", "max"):
+            raise ValueError(
+                "AnalysisOptions.end_to_end_rule must be 'graph' or 'max', "
+                f"got {self.end_to_end_rule!r}"
+            )
+
+    @property
+    def alt_s_offset(self) -> float:
+        """The second map n -> s (``*_alt_s``): `s_offset_alt`, or s = n when s_offset != 0
+        and s = n - 1 otherwise."""
+        if self.s_offset_alt is not None:
+            return float(self.s_offset_alt)
+        return 0.0 if self.s_offset != 0 else 1.0
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -187,6 +267,13 @@ def analyse(
     C = _columns(configs, CONFIG_COLUMNS, "configuration")
     B["n"] = _as_int_sizes(B["n"], "bridges.n")
     B["linear"] = B["linear"].astype(bool)
+    if "end_to_end_rule" in B:  # the table says how its end_to_end column was made
+        rules = sorted({str(r) for r in B["end_to_end_rule"]})
+        if rules and rules != [opt.end_to_end_rule]:
+            raise ValueError(
+                f"analyse: the bridge table's end_to_end was made with rule(s) {rules}, "
+                f"but AnalysisOptions.end_to_end_rule = {opt.end_to_end_rule!r}"
+            )
     phis = sorted({float(x) for x in C["phi_target"]})
     if not phis:
         raise ValueError("analyse: the configuration table is empty")

@@ -6,7 +6,8 @@ Each configuration gets Poisson numbers of linear and complex bridges:
 - complex sizes from the discrete power law n^-tau on [3, 400] (`fpower`);
 - Theta of linear bridges from sin(Theta) exp(-Theta^2 / 2 sigma^2(n)) on [0, pi],
   sigma^2(n) = Thvar stationary term at s = n - 1 (sigma_eq2, a);
-- azimuth uniform; end-to-end distance r with <r^2> = (c (n - 1)^nu_lin)^2 (linear)
+- azimuth uniform, the main axis (axis_x, axis_y, axis_z) of polar angle Theta;
+  end-to-end distance r with <r^2> = (c (n - 1)^nu_lin)^2 (linear)
   and (c n^nu_all)^2 (complex), r^2 gamma-distributed about its mean;
 - vertical / horizontal extents with exponents 1/2 and nu_lin; base extension with a
   gamma law whose mean grows with n.
@@ -83,6 +84,7 @@ def make_catalogue(
             )
             r_mean = np.where(linear, 1.1 * (n - 1) ** true["nu_lin"], 0.9 * n ** true["nu_all"])
             r2 = r_mean**2 * rng.gamma(4.0, 0.25, n.size)
+            azimuth = rng.uniform(-np.pi, np.pi, n.size)
             vz = 0.4 * s ** true["zeta_vertical"]
             hz = 1.0 * s ** true["zeta_horizontal"]
             rows.append(
@@ -95,7 +97,11 @@ def make_catalogue(
                         "linear": linear,
                         "path_like": linear,
                         "theta": theta,
-                        "azimuth": rng.uniform(-np.pi, np.pi, n.size),
+                        "azimuth": azimuth,
+                        # the main axis of polar angle theta and azimuth (unit vector)
+                        "axis_x": np.sin(theta) * np.cos(azimuth),
+                        "axis_y": np.sin(theta) * np.sin(azimuth),
+                        "axis_z": np.cos(theta),
                         "base_extension": 0.5 * n**0.5 * rng.gamma(6.0, 1 / 6.0, n.size),
                         "end_to_end": np.sqrt(r2),
                         "vertical_extent": vz * np.sqrt(rng.gamma(4.0, 0.25, n.size)),

@@ -26,7 +26,7 @@ def test_paper_numbers_are_defined_once():
 def test_every_paper_number_is_estimated(synthetic_analysis):
     an = synthetic_analysis
     for pn in quantities.PAPER_NUMBERS:
-        if pn.key == "nonlinear_b":  # the synthetic analysis runs without the nonlinear fit
+        if pn.key.startswith("nonlinear_b"):  # the synthetic analysis has no nonlinear fit
             assert pn.key not in an.estimates
             continue
         assert pn.key in an.estimates, pn.key

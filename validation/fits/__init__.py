@@ -20,7 +20,9 @@ Estimators by law (module; paper's figure labels in brackets):
 - `orientation`: `fit_half_gaussian_sin`, sigma^2 of the half-Gaussian after dividing out the
   sin(Theta) Jacobian [figgauss]; `angle_variance_profile` does it per n;
 - `orientation`: `fit_thvar`, sigma_eq^2, a (and sigma_0^2) from <Theta^2>(n) with `Thvar`
-  (stationary term or the full form) [figvar];
+  (stationary term or the full form) [figvar]; `angle_moment_profile`, the other readings of
+  the variance per n (raw <Theta^2>, per component, central, projected tilts:
+  `projected_tilts`);
 - `azimuth`: `azimuth_flatness`, deviation per 5-degree bin and a chi^2 test;
 - `base_extension`: `base_extension_distributions`, `fit_exponential_tail` [fig8];
 - `sizes`: `size_histogram`, `size_profile`, and `complex_dominance_size`, the size from
@@ -53,9 +55,14 @@ from .goodness import pooled_chi2 as pooled_chi2
 from .means import fit_mean as fit_mean
 from .nonlinear import angle_central_moments as angle_central_moments
 from .nonlinear import fit_nonlinear_moments as fit_nonlinear_moments
+from .nonlinear import fit_nonlinear_signed as fit_nonlinear_signed
+from .nonlinear import signed_tilt_moments as signed_tilt_moments
+from .orientation import THETA_VARIANCE_MEASURES as THETA_VARIANCE_MEASURES
+from .orientation import angle_moment_profile as angle_moment_profile
 from .orientation import angle_variance_profile as angle_variance_profile
 from .orientation import fit_half_gaussian_sin as fit_half_gaussian_sin
 from .orientation import fit_thvar as fit_thvar
+from .orientation import projected_tilts as projected_tilts
 from .orientation import raw_angle_moments as raw_angle_moments
 from .orientation import s_of_n as s_of_n
 from .power_law import fit_diameter_exponent as fit_diameter_exponent

@@ -8,7 +8,7 @@ import warnings
 from typing import Any
 
 import numpy as np
-from scipy import optimize
+from scipy import optimize, stats
 
 from .goodness import _lsq_quality
 from .orientation import s_of_n
@@ -163,5 +163,158 @@ def fit_nonlinear_moments(
             "s": s,
             "model": pars,
             "predict": lambda ss, pars=pars: nonlinear_moments(ss, **pars),
+        },
+    )
+
+
+def signed_tilt_moments(n: Any, tilts: tuple[Any, Any], *, min_count: int = 20) -> dict:
+    """Per n: the moments of the signed projected tilts (Theta_x, Theta_y) pooled.
+
+    Per bridge u = (Theta_x^2 + Theta_y^2) / 2 (its mean is the pooled <Theta_x^2>; one
+    value per bridge keeps the samples independent), and the pooled odd moments
+    m1 = <(Theta_x + Theta_y) / 2>, m3 = <(Theta_x^3 + Theta_y^3) / 2>, which vanish by the
+    x -> -x, y -> -y symmetry of the packing; standard errors: sample standard deviation
+    of the per-bridge value over sqrt(N).
+    """
+    n = _as_int_sizes(n)
+    tx, ty = (np.asarray(t, dtype=np.float64) for t in tilts)
+    ok = np.isfinite(tx) & np.isfinite(ty)
+    rows = []
+    for k in np.unique(n):
+        sel = (n == k) & ok
+        m = int(sel.sum())
+        if m < min_count:
+            continue
+        vals = [0.5 * (tx[sel] ** p + ty[sel] ** p) for p in (1, 2, 3)]
+        rows.append(
+            (int(k), m)
+            + tuple(float(v.mean()) for v in vals)
+            + tuple(float(v.std(ddof=1) / math.sqrt(m)) for v in vals)
+        )
+    cols = ("n", "count", "m1", "m2", "m3", "m1_se", "m2_se", "m3_se")
+    arr = np.array(rows, dtype=np.float64).reshape(-1, len(cols))
+    out = {c: arr[:, i] for i, c in enumerate(cols)}
+    out["n"] = out["n"].astype(np.int64)
+    out["count"] = out["count"].astype(np.int64)
+    return out
+
+
+def fit_nonlinear_signed(
+    n: Any,
+    tilts: tuple[Any, Any],
+    *,
+    s_offset: float = 1.0,
+    min_count: int = 20,
+    c: float = 1.0,
+    max_nfev: int = 200,
+) -> Fit:
+    """The nonlinear model (`cou1`, `cou2`) fitted to the signed projected tilts (fignonlin).
+
+    What of the 3-D data the signed 1-D model predicts (the choice made): the 1-D angle
+    of `Thdef` is read as one component of the tilt of the main axis, Theta_x =
+    atan2(axis_x, axis_z) (and Theta_y; `validation.fits.orientation.projected_tilts`).
+    Its sign is that of the x direction, not the model's up / down along the arc, so
+    the packing's reflection symmetry makes it symmetric: <Theta_x> = <Theta_x^3> = 0
+    whatever b. The model is therefore compared through its symmetrised law (a random
+    sign): odd moments 0 (checked, ``extra['odd_z']``) and the second moment
+    m2(s) = Var Theta(s) + <Theta(s)>^2 (exact, theory.nonlinear_moments), which is even
+    in b: only |b| is identified. b != 0 shows as a plateau <Theta>^2 = (b Delta_2^2 /
+    a c)^2 of m2 at large s and an extra variance b^2 Delta_2^4 / (a^2 c^3) / s.
+
+    Fixed (scale invariance phi -> lambda phi, and c not separable from b in m2 at this
+    accuracy): Delta_2 = 1, c = ``c``. Free: a, b^2 >= 0 (m2 is smooth in b^2, not in
+    |b|), Delta_1, sigma_0^2 (b = 0: a, Delta_1, sigma_0^2, the full `Thvar`).
+    Weighted least squares on m2(n) with s = n - s_offset. Test of b = 0: Delta chi^2 =
+    chi^2(b = 0) - chi^2(b free), compared with the mixture (chi^2_0 + chi^2_1) / 2
+    (b = 0 lies on the boundary |b| >= 0), p-value
+    ``extra['lr_p']``; ``params['b2']`` is b^2 with its curvature error, ``params['b']``
+    = sqrt(b^2) (error by the delta method, nan at b = 0).
+    """
+    from theory.moments import nonlinear_moments
+
+    mom = signed_tilt_moments(n, tilts, min_count=min_count)
+    if mom["n"].size < 5:
+        raise FitError(f"fit_nonlinear_signed: {mom['n'].size} sizes (need >= 5)")
+    s = s_of_n(mom["n"], s_offset=s_offset)
+    y, sy = mom["m2"], np.where(mom["m2_se"] > 0, mom["m2_se"], np.inf)
+    v0 = max(float(y[0]), 1e-4)
+
+    def model(pars):
+        m = nonlinear_moments(s, delta2=1.0, c=c, **pars)
+        return m.Theta_var + m.Theta_mean**2
+
+    def unpack(x, free_b):
+        a, d1, s0 = np.exp(x[:3])
+        b = math.sqrt(max(float(x[3]), 0.0)) if free_b else 0.0  # x[3] = b^2
+        return {"a": a, "b": b, "delta1": d1, "sigma0_2": s0}
+
+    lo = [math.log(1e-3), math.log(1e-4), math.log(1e-8)]
+    hi = [math.log(50.0), math.log(10.0), math.log(10.0)]
+    fits = {}
+    for free_b in (False, True):
+        starts = [np.log([0.5, math.sqrt(0.5 * v0), v0])]
+        if free_b:
+            x0 = fits[False].x
+            starts = [np.append(x0, bb**2) for bb in (0.1, 0.5, 2.0)]
+        best = None
+        for x0 in starts:
+            lb = lo + ([0.0] if free_b else [])
+            ub = hi + ([2500.0] if free_b else [])
+            x0 = np.clip(x0, np.array(lb) + 1e-9, np.array(ub) - 1e-9)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                r = optimize.least_squares(
+                    lambda x, fb=free_b: (model(unpack(x, fb)) - y) / sy,
+                    x0,
+                    method="trf",
+                    bounds=(lb, ub),
+                    max_nfev=max_nfev,
+                )
+            if best is None or r.cost < best.cost:
+                best = r
+        fits[free_b] = best
+    res, res0 = fits[True], fits[False]
+    chi2_free, chi2_b0 = 2 * res.cost, 2 * res0.cost
+    dchi2 = max(chi2_b0 - chi2_free, 0.0)
+    lr_p = 0.5 * float(stats.chi2.sf(dchi2, 1)) if dchi2 > 0 else 1.0
+    pars = unpack(res.x, True)
+    try:
+        cov_x = np.linalg.pinv(res.jac.T @ res.jac)
+    except np.linalg.LinAlgError:
+        cov_x = np.full((4, 4), np.nan)
+    ex = np.sqrt(np.clip(np.diag(cov_x), 0, np.inf))
+    names = ["a", "delta1", "sigma0_2", "b2"]
+    pars["b2"] = float(res.x[3])
+    scale = [pars["a"], pars["delta1"], pars["sigma0_2"], 1.0]
+    se = {m: sc * e for m, sc, e in zip(names, scale, ex, strict=True)}
+    # |b| = sqrt(b^2), delta method (undefined at b = 0, where m2 is flat in b)
+    names.append("b")
+    se["b"] = se["b2"] / (2 * pars["b"]) if pars["b"] > 0 else float("nan")
+    pars = {k: pars[k] for k in names}
+    q = _lsq_quality(res.fun[np.isfinite(res.fun)], 4)
+    q0 = _lsq_quality(res0.fun[np.isfinite(res0.fun)], 3)
+    odd_z = {
+        k: float(np.sum(mom[k] / mom[f"{k}_se"] ** 2) / np.sqrt(np.sum(mom[f"{k}_se"] ** -2.0)))
+        for k in ("m1", "m3")
+    }
+    return Fit(
+        params={m: float(pars[m]) for m in names},
+        stderr=se,
+        quality=q,
+        n_used=int(mom["n"].size),
+        method=(
+            "weighted least squares of the symmetrised theory.nonlinear_moments "
+            f"(m2 = Var + mean^2 of Theta) on the projected tilts; Delta2 = 1, c = {c:g}, "
+            f"s = n - {s_offset:g}"
+        ),
+        extra={
+            "moments": mom,
+            "s": s,
+            "model": {**unpack(res.x, True), "c": c, "delta2": 1.0},
+            "model_b0": {**unpack(res0.x, False), "c": c, "delta2": 1.0},
+            "quality_b0": q0,
+            "delta_chi2": dchi2,
+            "lr_p": lr_p,
+            "odd_z": odd_z,
         },
     )

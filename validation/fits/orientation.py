@@ -211,3 +211,120 @@ def fit_thvar(
         method=f"weighted curve_fit of Thvar ({form}) to <Theta^2>(s)",
         extra={"s": s, "var": y, "se": sy},
     )
+
+
+#: readings of "the variance of the mean angle" per size (figvar), see `angle_moment_profile`
+THETA_VARIANCE_MEASURES = ("sin_half_gaussian", "raw", "raw_half", "central", "projected")
+
+
+def projected_tilts(axis_x: Any, axis_y: Any, axis_z: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Signed tilts of the main axis projected on the vertical planes xz and yz.
+
+    The main axis is undirected; it is oriented upwards (axis_z >= 0) first, then
+    Theta_x = atan2(axis_x, axis_z), Theta_y = atan2(axis_y, axis_z), each in
+    [-pi/2, pi/2]. For an isotropic small tilt (tilt vector (t_x, t_y) with independent
+    N(0, sigma^2) components) Theta_x ~ t_x, Theta_y ~ t_y, and the polar angle Theta ~
+    |(t_x, t_y)|: <Theta^2> = <Theta_x^2> + <Theta_y^2> = 2 sigma^2, and Theta has the
+    density (Theta / sigma^2) exp(-Theta^2 / 2 sigma^2) ~ sin(Theta) x half-Gaussian of
+    variance sigma^2 (figgauss). The 1-D angle of `Thdef` is read as one component.
+    """
+    ax = np.asarray(axis_x, dtype=np.float64)
+    ay = np.asarray(axis_y, dtype=np.float64)
+    az = np.asarray(axis_z, dtype=np.float64)
+    if not (ax.shape == ay.shape == az.shape):
+        raise ValueError("projected_tilts: axis_x, axis_y, axis_z must have the same shape")
+    sign = np.where(az < 0, -1.0, 1.0)
+    ax, ay, az = ax * sign, ay * sign, az * sign
+    return np.arctan2(ax, az), np.arctan2(ay, az)
+
+
+def _per_bridge_sample(measure: str, theta: np.ndarray, tilts: tuple | None) -> np.ndarray:
+    """The per-bridge values whose mean is the measure (raw, raw_half, projected)."""
+    if measure == "raw":
+        return theta**2
+    if measure == "raw_half":
+        return 0.5 * theta**2
+    tx, ty = tilts  # projected: the two planes pooled bridge by bridge
+    return 0.5 * (tx**2 + ty**2)
+
+
+def angle_moment_profile(
+    n: Any,
+    theta: Any,
+    *,
+    measure: str = "sin_half_gaussian",
+    tilts: tuple[Any, Any] | None = None,
+    n_min: int = 2,
+    n_max: int | None = None,
+    min_count: int = 20,
+) -> Fit:
+    """Per linear-bridge size n, one reading of the variance of the mean angle (figvar data).
+
+    ``measure``:
+
+    - ``sin_half_gaussian``: sigma^2 of the sin(Theta)-corrected half-Gaussian, by maximum
+      likelihood (`angle_variance_profile`; the paper's figgauss reading; the default).
+    - ``raw``: <Theta^2> of the 3-D angle (no Jacobian divided out).
+    - ``raw_half``: <Theta^2> / 2, the per-component variance of an isotropic small tilt
+      (<Theta^2> = 2 sigma^2, see `projected_tilts`).
+    - ``central``: <Theta^2> - <Theta>^2, the variance of Theta about its mean.
+    - ``projected``: (<Theta_x^2> + <Theta_y^2>) / 2 of the signed projected tilts
+      (``tilts = (Theta_x, Theta_y)`` from `projected_tilts`), the two planes pooled.
+
+    Parameters named ``sigma2_<n>``; sizes with fewer than ``min_count`` bridges are
+    left out. Standard errors of the moment readings: the sample standard deviation of
+    the per-bridge value over sqrt(N) (``central``: sqrt((m4 - m2^2) / N), delta method).
+    """
+    if measure not in THETA_VARIANCE_MEASURES:
+        raise ValueError(
+            f"angle_moment_profile: measure must be one of {THETA_VARIANCE_MEASURES}, "
+            f"got {measure!r}"
+        )
+    if measure == "sin_half_gaussian":
+        return angle_variance_profile(n, theta, n_min=n_min, n_max=n_max, min_count=min_count)
+    n = _as_int_sizes(n)
+    th = np.asarray(theta, dtype=np.float64)
+    if th.shape != n.shape:
+        raise ValueError("angle_moment_profile: n and theta must have the same length")
+    tl = None
+    if measure == "projected":
+        if tilts is None:
+            raise ValueError("angle_moment_profile: measure 'projected' needs tilts=(Tx, Ty)")
+        tl = tuple(np.asarray(t, dtype=np.float64) for t in tilts)
+        if any(t.shape != n.shape for t in tl):
+            raise ValueError("angle_moment_profile: tilts must have the length of n")
+        ok = np.isfinite(tl[0]) & np.isfinite(tl[1])
+    else:
+        ok = np.isfinite(th)
+    top = int(n.max()) if n.size else n_min
+    if n_max is not None:
+        top = min(top, n_max)
+    params, errs, counts = {}, {}, {}
+    for k in range(n_min, top + 1):
+        sel = (n == k) & ok
+        m = int(sel.sum())
+        if m < min_count:
+            continue
+        if measure == "central":
+            t = th[sel]
+            c = t - t.mean()
+            m2, m4 = float(np.mean(c**2)), float(np.mean(c**4))
+            val, se = m2, math.sqrt(max(m4 - m2**2, 0.0) / m)
+        else:
+            v = _per_bridge_sample(
+                measure, th[sel], None if tl is None else (tl[0][sel], tl[1][sel])
+            )
+            val, se = float(v.mean()), float(v.std(ddof=1) / math.sqrt(m))
+        params[f"sigma2_{k}"] = val
+        errs[f"sigma2_{k}"] = se
+        counts[k] = m
+    if not params:
+        raise FitError(f"angle_moment_profile: no size has >= {min_count} linear bridges")
+    return Fit(
+        params=params,
+        stderr=errs,
+        quality=Quality("none (moments)", float("nan"), 0, float("nan")),
+        n_used=int(sum(counts.values())),
+        method=f"per-n {measure} moment of Theta, >= {min_count} bridges per n",
+        extra={"counts": counts},
+    )

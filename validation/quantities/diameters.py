@@ -131,10 +131,15 @@ class AllDiameter(Quantity):
                 t["end_to_end"],
                 offset=0,
                 n_min=opt.nu_all_n_min,
+                n_max=opt.nu_all_n_max,
                 min_count=opt.nu_min_count,
             ),
             sample.bridges,
             names={"nu": "nu_all"},
+            notes=(
+                f"end-to-end rule {opt.end_to_end_rule!r}; sizes n >= {opt.nu_all_n_min}"
+                + ("" if opt.nu_all_n_max is None else f", n <= {opt.nu_all_n_max}")
+            ),
         )
         b = sample.bridges
         return est, Diameter(f, size_profile(b["n"], b["end_to_end"], min_count=opt.nu_min_count))

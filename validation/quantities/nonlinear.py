@@ -13,6 +13,8 @@ from validation.fits import (
     Fit,
     FitError,
     fit_nonlinear_moments,
+    fit_nonlinear_signed,
+    projected_tilts,
 )
 
 from .base import (
@@ -28,6 +30,7 @@ class NonlinearFits:
 
     nonlinear: Fit | None
     linear: Fit | None
+    signed: Fit | None = None
 
 
 class NonlinearModel(Quantity):
@@ -50,6 +53,32 @@ class NonlinearModel(Quantity):
             role="theory fit",
             figure="fignonlin",
             kind="none",
+        ),
+        PaperNumber(
+            "nonlinear_b_signed",
+            "|b| of the nonlinear model on the signed projected tilts (beyond the paper)",
+            None,
+            role="theory fit",
+            figure="fignonlin",
+            kind="none",
+            note="m2 = Var + mean^2 of Theta_x, Theta_y; b = 0 tested by Delta chi^2",
+        ),
+        PaperNumber(
+            "nonlinear_b2_signed",
+            "b^2 of the nonlinear model on the signed projected tilts (beyond the paper)",
+            None,
+            role="theory fit",
+            figure="fignonlin",
+            kind="none",
+        ),
+        PaperNumber(
+            "nonlinear_b_signed_dchi2",
+            "Delta chi^2 of b = 0 against free b (signed projected tilts)",
+            None,
+            role="theory fit",
+            figure="fignonlin",
+            kind="none",
+            note="p-value from (chi2_0 + chi2_1) / 2 in the notes",
         ),
     )
 
@@ -87,7 +116,62 @@ class NonlinearModel(Quantity):
                 fitting.failures.append(f"{key}: {exc}")
         if "nonlinear_b" not in head:
             head["nonlinear_b"] = Estimate.missing("nonlinear_b", "nonlinear fit failed")
-        return head, NonlinearFits(fits[False], fits[True])
+        signed = None
+        if opt.nonlinear_signed:
+            head_s, signed = self._signed(lr, opt, fitting.failures)
+            head.update(head_s)
+        return head, NonlinearFits(fits[False], fits[True], signed)
+
+    @staticmethod
+    def _signed(lr, opt, failures: list[str]) -> tuple[dict[str, Estimate], Fit | None]:
+        """The nonlinear model on the signed projected tilts (`fit_nonlinear_signed`)."""
+        keys = ("nonlinear_b_signed", "nonlinear_b2_signed", "nonlinear_b_signed_dchi2")
+        try:
+            if not all(f"axis_{c}" in lr for c in "xyz"):
+                raise ValueError("the bridge table has no axis_x, axis_y, axis_z columns")
+            tilts = projected_tilts(lr["axis_x"], lr["axis_y"], lr["axis_z"])
+            f = fit_nonlinear_signed(
+                lr["n"], tilts, s_offset=opt.s_offset, min_count=opt.theta_min_count
+            )
+        except (FitError, ValueError) as exc:
+            failures.append(f"nonlinear_signed: {exc}")
+            return {k: Estimate.missing(k, str(exc)) for k in keys}, None
+        ex = f.extra
+        test = (
+            f"b = 0 vs free b: Delta chi^2 = {ex['delta_chi2']:.3g}, p = {ex['lr_p']:.3g} "
+            f"((chi2_0 + chi2_1) / 2); odd moments z = {ex['odd_z']['m1']:.2f} (mean), "
+            f"{ex['odd_z']['m3']:.2f} (third)"
+        )
+        common = dict(
+            method=f.method,
+            quality=f.quality,
+            poor_fit=f.quality.is_poor(),
+            n_used=f.n_used,
+            notes=test,
+        )
+        head = {
+            "nonlinear_b_signed": Estimate(
+                name="nonlinear_b_signed",
+                value=f.params["b"],
+                stderr=f.stderr["b"],
+                stderr_analytic=f.stderr["b"],
+                **common,
+            ),
+            "nonlinear_b2_signed": Estimate(
+                name="nonlinear_b2_signed",
+                value=f.params["b2"],
+                stderr=f.stderr["b2"],
+                stderr_analytic=f.stderr["b2"],
+                **common,
+            ),
+            "nonlinear_b_signed_dchi2": Estimate(
+                name="nonlinear_b_signed_dchi2",
+                value=ex["delta_chi2"],
+                stderr=float("nan"),
+                **common,
+            ),
+        }
+        return head, f
 
     def plot(self, an, axes) -> None:
         phi = an.reference_phi

@@ -14,14 +14,16 @@ from validation.fits import (
     Estimate,
     Fit,
     FitError,
-    angle_variance_profile,
+    angle_moment_profile,
     bootstrap_fit,
     fit_half_gaussian_sin,
     fit_thvar,
+    projected_tilts,
     raw_angle_moments,
     s_of_n,
 )
 from validation.fits.bootstrap import _estimates_from
+from validation.fits.orientation import THETA_VARIANCE_MEASURES
 
 from .base import (
     Fitting,
@@ -35,6 +37,15 @@ from .base import (
 )
 
 _THVAR_KEYS = ("sigma_eq2", "a", "sigma_eq2_full", "a_full", "sigma0_2_full")
+#: the other readings of <Theta^2>(n) reported beside the headline one (keys
+#: sigma_eq2_<reading>, a_<reading>)
+_ALTERNATIVE_LABELS = {
+    "raw": "raw <Θ²>",
+    "raw_half": "<Θ²>/2, per tilt component",
+    "central": "<Θ²> - <Θ>²",
+    "projected": "projected tilts, <Θx²+Θy²>/2",
+}
+assert set(_ALTERNATIVE_LABELS) == set(THETA_VARIANCE_MEASURES) - {"sin_half_gaussian"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,13 +82,18 @@ class Sigma2Profile:
 @dataclasses.dataclass(frozen=True)
 class AngleVarianceAtPhi:
     """figvar at one Phi: the profile, its bootstrap replicates (B x sizes), the Thvar fits
-    of this Phi alone, and the raw moments <Theta^k>(n) (no Jacobian divided out)."""
+    of this Phi alone, the raw moments <Theta^k>(n) (no Jacobian divided out), and the
+    profiles of the other readings of the variance (``alternatives``: {measure:
+    (profile, replicates)}, `AnalysisOptions.theta_alternatives`)."""
 
     profile: Sigma2Profile | None
     replicates: np.ndarray | None
     stationary: Fit | None
     full: Fit | None
     raw_moments: dict[str, np.ndarray]
+    alternatives: dict[str, tuple[Sigma2Profile, np.ndarray]] = dataclasses.field(
+        default_factory=dict
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +105,7 @@ class ThvarCommon:
     stationary: Fit | None
     full: Fit | None
     stationary_alt_s: Fit | None
+    alternatives: dict[str, Fit | None] = dataclasses.field(default_factory=dict)
 
 
 def thvar_bootstrap(
@@ -181,7 +198,49 @@ class AngleVariance(Quantity):
             role="theory fit",
             figure="figvar",
         ),
+    ) + tuple(
+        pn
+        for m, what in _ALTERNATIVE_LABELS.items()
+        for pn in (
+            PaperNumber(
+                f"sigma_eq2_{m}",
+                f"σ²_eq (Thvar stationary, common fit; {what})",
+                0.093,
+                role="theory fit",
+                figure="figvar",
+                note="another reading of the variance of the mean angle",
+            ),
+            PaperNumber(
+                f"a_{m}",
+                f"a (Thvar stationary, common fit; {what})",
+                0.55,
+                role="theory fit",
+                figure="figvar",
+            ),
+        )
     )
+
+    def _profile(self, opt, lin: Any, measure: str, boot: Any) -> tuple[Sigma2Profile, Any]:
+        """The per-n profile of one reading and its bootstrap replicates."""
+        cols = {"config": lin["config"], "n": lin["n"], "theta": lin["theta"]}
+        if measure == "projected":
+            if not all(f"axis_{c}" in lin for c in "xyz"):
+                raise ValueError("reading 'projected' needs the axis_x, axis_y, axis_z columns")
+            cols["tx"], cols["ty"] = projected_tilts(lin["axis_x"], lin["axis_y"], lin["axis_z"])
+        _, prof, reps = bootstrap_fit(
+            lambda t: angle_moment_profile(
+                t["n"],
+                t["theta"],
+                measure=measure,
+                tilts=(t["tx"], t["ty"]) if measure == "projected" else None,
+                n_min=opt.theta_n_min,
+                n_max=opt.theta_n_max,
+                min_count=opt.theta_min_count,
+            ),
+            cols,
+            boot,
+        )
+        return Sigma2Profile.from_fit(prof, reps, opt.s_offset), reps
 
     def measure(self, sample: Sample, fitting: Fitting) -> tuple[dict[str, Estimate], Any]:
         opt = fitting.options
@@ -189,25 +248,25 @@ class AngleVariance(Quantity):
         est: dict[str, Estimate] = {}
         profile = reps = st = fu = None
         try:
-            _, prof, reps = bootstrap_fit(
-                lambda t: angle_variance_profile(
-                    t["n"], t["theta"], n_min=2, min_count=opt.theta_min_count
-                ),
-                lin,
-                fitting.boot,
-            )
-            profile = Sigma2Profile.from_fit(prof, reps, opt.s_offset)
+            profile, reps = self._profile(opt, lin, opt.theta_variance, fitting.boot)
             e, st = thvar_bootstrap([profile], [reps], "stationary", fitting.failures, suffix="")
             est.update(e)
             e, fu = thvar_bootstrap([profile], [reps], "full", fitting.failures, suffix="_full")
             est.update(e)
         except (FitError, ValueError) as exc:
+            profile = None
             fitting.failures.append(f"sigma2_profile (Phi={sample.phi}): {exc}")
             for k in _THVAR_KEYS:
                 est[k] = Estimate.missing(k, str(exc))
+        alts: dict[str, tuple[Sigma2Profile, np.ndarray]] = {}
+        for m in opt.theta_alternatives:
+            try:
+                alts[m] = self._profile(opt, lin, m, fitting.boot)
+            except (FitError, ValueError) as exc:
+                fitting.failures.append(f"sigma2_profile {m} (Phi={sample.phi}): {exc}")
         moments = raw_angle_moments(lin["n"], lin["theta"], min_count=opt.theta_min_count)
         return est, AngleVarianceAtPhi(
-            profile, reps if profile is not None else None, st, fu, moments
+            profile, reps if profile is not None else None, st, fu, moments, alts
         )
 
     def combine(self, analysis, pooled, fitting) -> tuple[dict[str, Estimate], Any]:
@@ -215,6 +274,20 @@ class AngleVariance(Quantity):
         per_phi: Mapping[float, AngleVarianceAtPhi] = analysis.results.get(self.label, {})
         ph = sorted(x for x, r in per_phi.items() if r.profile is not None)
         head: dict[str, Estimate] = {}
+        alt_fits: dict[str, Fit | None] = {}
+        for m in opt.theta_alternatives:  # the other readings: common stationary fit
+            have = sorted(x for x, r in per_phi.items() if m in r.alternatives)
+            if not have:
+                for k in (f"sigma_eq2_{m}", f"a_{m}"):
+                    head[k] = Estimate.missing(k, f"no {m} profile (see the failures)")
+                continue
+            profs = [per_phi[x].alternatives[m][0] for x in have]
+            reps_m = [per_phi[x].alternatives[m][1] for x in have]
+            e, alt_fits[m] = thvar_bootstrap(
+                profs, reps_m, "stationary", fitting.failures, suffix=f"_{m}"
+            )
+            note = f"reading of <Theta^2>(n): {m}, s = n - {opt.s_offset:g}"
+            head.update({k: dataclasses.replace(v, notes=note) for k, v in e.items()})
         if not ph:
             for k in _THVAR_KEYS:
                 head[k] = Estimate.missing(k, "no sigma^2(n) profile (too few linear bridges)")
@@ -225,13 +298,13 @@ class AngleVariance(Quantity):
         for form, suffix in (("stationary", ""), ("full", "_full")):
             e, fits[form] = thvar_bootstrap(profiles, reps, form, fitting.failures, suffix=suffix)
             head.update(e)
-        # the map n -> s is not stated in the paper: the stationary fit with s = n too
-        alt_off = 0.0 if opt.s_offset != 0 else 1.0
+        # the map n -> s is not stated in the paper: the stationary fit with another map too
+        alt_off = opt.alt_s_offset
         alt = [dataclasses.replace(a, s=s_of_n(a.n, s_offset=alt_off)) for a in profiles]
         e, alt_fit = thvar_bootstrap(alt, reps, "stationary", fitting.failures, suffix="_alt_s")
         note = f"s = n - {alt_off:g} instead of n - {opt.s_offset:g}"
         head.update({k: dataclasses.replace(v, notes=note) for k, v in e.items()})
-        return head, ThvarCommon(ph, fits["stationary"], fits["full"], alt_fit)
+        return head, ThvarCommon(ph, fits["stationary"], fits["full"], alt_fit, alt_fits)
 
     def plot(self, an, ax) -> None:
         import theory
