@@ -42,9 +42,10 @@ class NonlinearModel(Quantity):
     label = "fignonlin"
     caption = (
         "Beyond the paper: mean, variance and third central moment of $\\Theta(n)$ with "
-        "the nonlinear model ($b\\neq0$, exact moments) and the linear one ($b=0$)."
+        "the nonlinear model ($b\\neq0$, exact moments) and the linear one ($b=0$); right: "
+        "the second moment of the signed projected tilts with the symmetrised model."
     )
-    layout = ((1, 3), (12, 3.5))
+    layout = ((1, 4), (16, 3.5))
     numbers = (
         PaperNumber(
             "nonlinear_b",
@@ -174,6 +175,9 @@ class NonlinearModel(Quantity):
         return head, f
 
     def plot(self, an, axes) -> None:
+        axes = list(axes)
+        self._plot_signed(an, axes[3])
+        axes = axes[:3]
         phi = an.reference_phi
         r: NonlinearFits | None = an.pooled.get(self.label)
         f = r.nonlinear if r is not None else None
@@ -201,6 +205,29 @@ class NonlinearModel(Quantity):
             ax.set_xlabel("n")
             ax.set_ylabel(lab)
             ax.legend(fontsize=7)
+
+    def _plot_signed(self, an, ax) -> None:
+        """m2 of the signed projected tilts with the symmetrised model (b free, b = 0)."""
+        r: NonlinearFits | None = an.pooled.get(self.label)
+        f = r.signed if r is not None else None
+        if f is None:
+            note_missing(ax, "signed-tilt fit")
+            return
+        from theory.moments import nonlinear_moments
+
+        mom, off = f.extra["moments"], an.options.s_offset
+        ax.errorbar(mom["n"], mom["m2"], yerr=mom["m2_se"], fmt="o", label="<Θx²>, <Θy²>")
+        nn = np.linspace(mom["n"].min(), mom["n"].max(), 100)
+        for pars, style, name in (
+            (f.extra["model"], "k-", f"|b| = {f.params['b']:.2g}"),
+            (f.extra["model_b0"], "r--", "b = 0"),
+        ):
+            m = nonlinear_moments(nn - off, **pars)
+            ax.plot(nn, m.Theta_var + m.Theta_mean**2, style, label=name)
+        ax.set_xlabel("n")
+        ax.set_ylabel("second moment of the signed tilt")
+        ax.set_title(f"Δχ² = {f.extra['delta_chi2']:.2g}, p = {f.extra['lr_p']:.2g}", fontsize=8)
+        ax.legend(fontsize=7)
 
 
 NONLINEAR_MODEL = NonlinearModel()
