@@ -125,7 +125,7 @@ def test_paper_from_results(smoke_out, tmp_path, capsys):
     rows = sum(
         1 for pn in report.PAPER_NUMBERS if pn.key in json.loads((out / "results.json").read_text())
     )
-    assert table_pages(rows) == 2  # 28 rows, 16 per page
+    assert table_pages(rows) == 3  # 39 rows (28 + other readings of figvar), 16 per page
     assert n_pages == table_pages(rows) + len(figures.FIGURES)
     assert "report.pdf" in capsys.readouterr().out
     assert main(["paper", "--results", str(smoke_out), "--out", str(out)]) == 2
