@@ -34,7 +34,8 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 import numpy as np  # noqa: E402
 
 from theory import ModelParams, mean_angle_variance, simulate_paths  # noqa: E402
-from theory.sde import _diffrax_scheme_theta2, _fast_paired_levels  # noqa: E402
+from theory.sde.diffrax_engine import scheme_theta2 as _diffrax_scheme_theta2
+from theory.sde.fast import paired_levels as _fast_paired_levels  # noqa: E402
 
 S = np.array([5.0, 10.0, 15.0, 20.0])
 DT = 0.01

@@ -41,6 +41,10 @@ from .distributions import sin_half_gaussian_cdf as sin_half_gaussian_cdf
 from .distributions import sin_half_gaussian_norm as sin_half_gaussian_norm
 from .distributions import sin_half_gaussian_pdf as sin_half_gaussian_pdf
 from .params import ModelParams as ModelParams
+from .sde import DiffraxEngine as DiffraxEngine
+from .sde import EngineDiagnostics as EngineDiagnostics
+from .sde import FastEngine as FastEngine
+from .sde import PathChunk as PathChunk
 from .sde import SDEPaths as SDEPaths
 from .sde import simulate_paths as simulate_paths
 

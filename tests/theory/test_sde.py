@@ -25,7 +25,8 @@ from theory import (
     nonlinear_moments,
     simulate_paths,
 )
-from theory.sde import _diffrax_scheme_theta2, _fast_paired_levels
+from theory.sde.diffrax_engine import scheme_theta2 as _diffrax_scheme_theta2
+from theory.sde.fast import paired_levels as _fast_paired_levels
 
 Z = 3.0
 
