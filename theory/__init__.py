@@ -40,6 +40,13 @@ from .distributions import sample_sin_half_gaussian as sample_sin_half_gaussian
 from .distributions import sin_half_gaussian_cdf as sin_half_gaussian_cdf
 from .distributions import sin_half_gaussian_norm as sin_half_gaussian_norm
 from .distributions import sin_half_gaussian_pdf as sin_half_gaussian_pdf
+from .ensemble import EnsembleSummary as EnsembleSummary
+from .ensemble import ExactMoments as ExactMoments
+from .ensemble import HistogramAccumulator as HistogramAccumulator
+from .ensemble import MomentAccumulator as MomentAccumulator
+from .ensemble import MomentSummary as MomentSummary
+from .ensemble import ensemble_statistics as ensemble_statistics
+from .ensemble import exact_theta_moments as exact_theta_moments
 from .params import ModelParams as ModelParams
 from .sde import DiffraxEngine as DiffraxEngine
 from .sde import EngineDiagnostics as EngineDiagnostics

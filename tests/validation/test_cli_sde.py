@@ -102,3 +102,80 @@ def test_sde_default_delta1_is_paper_value():
     args = build_parser().parse_args(["sde", "--out", "x.h5"])
     assert args.delta1**2 / args.a == pytest.approx(0.093, rel=1e-12)
     assert math.isclose(args.a, 0.55)
+
+
+# --------------------------------------------------------------- sizes and output paths
+
+
+def test_sde_absurd_paths_refused_before_work(tmp_path, capsys):
+    out = tmp_path / "big.h5"
+    rc = main(["sde", "--paths", "1e12", "--no-progress", "--out", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "--paths" in err and "limit" in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []  # nothing created
+
+
+@pytest.mark.parametrize(
+    ("where", "match"),
+    [
+        ("/proc/x.h5", "cannot write"),
+        ("{tmp}/missing/x.h5", "does not exist"),
+        ("{tmp}/file.txt/x.h5", "not a directory"),
+        ("{tmp}/adir.h5", "is a directory"),
+    ],
+)
+def test_sde_bad_output_path_named_before_work(tmp_path, capsys, where, match):
+    (tmp_path / "file.txt").write_text("x")
+    (tmp_path / "adir.h5").mkdir()
+    before = sorted(p.name for p in tmp_path.iterdir())
+    out = where.format(tmp=tmp_path)
+    rc = main(["sde", "--paths", "3000000", "--no-progress", "--out", out])
+    assert rc == 2
+    assert match in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing created
+
+
+def test_sde_existing_plot_refused_without_force(tmp_path, capsys):
+    out = tmp_path / "ens.h5"
+    out.with_suffix(".png").write_bytes(b"keep")
+    rc = main(["sde", "--paths", "100", "--no-progress", "--out", str(out)])
+    assert rc == 2 and "refusing to overwrite" in capsys.readouterr().err
+    assert not out.exists() and out.with_suffix(".png").read_bytes() == b"keep"
+
+
+def test_sde_many_chunks_histograms_and_moments_over_all_paths(tmp_path):
+    """Several chunks: the histograms count every path, the stored moments are those of
+    all paths (here all rows are stored: compared with numpy on them, round-off)."""
+    out = tmp_path / "ens.npz"
+    rc = main(
+        [
+            "sde",
+            "--paths",
+            "5e3",
+            "--chunk-size",
+            "700",
+            "--b",
+            "0.7",
+            "--dt",
+            "0.1",
+            "--s",
+            "1,3",
+            "--seed",
+            "2",
+            "--no-progress",
+            "--no-plot",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 0
+    with np.load(out) as z:
+        Th = z["Theta"]
+        assert Th.shape == (5000, 2) and int(z["n_paths"]) == 5000
+        assert np.all(z["hist_counts"].sum(1) + z["hist_outside"] == 5000)
+        np.testing.assert_allclose(z["ensemble_mean"], Th.mean(0), rtol=1e-12)
+        np.testing.assert_allclose(z["ensemble_var"], Th.var(0), rtol=1e-12)
+        d = Th - Th.mean(0)
+        np.testing.assert_allclose(z["ensemble_m3"], (d**3).mean(0), rtol=1e-10)
+        assert int(z["attr_chunk_size"]) == 700

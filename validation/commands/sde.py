@@ -1,13 +1,15 @@
 """bridgestat sde: integrate the coupled theta-phi SDEs (cou1, cou2) for an ensemble of paths.
 
-Runs `theory.simulate_paths` (progress bar), then writes to FILE (.h5 or .npz):
-  s, Theta samples (at most --max-samples rows), histograms of Theta(s) over all paths
-  (edges, counts), ensemble mean/var/third central moment with their Monte Carlo standard
-  errors, the exact moments (Thvar for b = 0, theory.nonlinear_moments for b != 0), and
-  the parameters and engine settings; and a plot FILE-stem.png / .pdf of the predicted
-  distributions of Theta(s): the histograms with the exact Gaussian (b = 0) or a kernel
-  density estimate and the Gaussian with the exact mean and variance (b != 0) overlaid.
-Existing files are never overwritten unless --force is given.
+A thin adapter: the flags become a `theory.ModelParams` and an engine
+(`theory.FastEngine` / `theory.DiffraxEngine`); one call to `theory.ensemble_statistics`
+runs the ensemble chunk by chunk (memory independent of --paths) and returns the moments
+with their Monte Carlo standard errors, the exact moments (Thvar for b = 0,
+theory.nonlinear_moments for b != 0), histograms over all paths and the first rows as
+samples; `validation.sde_ensemble` writes FILE (.h5 or .npz: s, Theta samples -- at most
+--max-samples rows --, hist_edges, hist_counts, hist_outside, ensemble_* and exact_*
+moments, the parameters and engine settings) and the plot FILE-stem.png / .pdf.
+Every output path is checked, and absurd sizes refused, before any work; existing files
+are never overwritten unless --force is given.
 
 Example:
   bridgestat sde --a 0.55 --b 0 --delta1 0.2262 --paths 100000 --s 1,2,4,8 --out ens.h5
@@ -33,6 +35,25 @@ def _float_list(text: str) -> list[float]:
     if not vals:
         raise argparse.ArgumentTypeError("--s: empty list")
     return vals
+
+
+def _count(flag: str):
+    """argparse type: a positive count written as an integer or as 1e7 (integral)."""
+
+    def parse(text: str) -> int:
+        try:
+            return int(text)
+        except ValueError:
+            pass
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag}: expected an integer, got {text!r}") from None
+        if not math.isfinite(x) or x != int(x):
+            raise argparse.ArgumentTypeError(f"{flag}: expected an integer, got {text!r}")
+        return int(x)
+
+    return parse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,7 +82,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="variance of phi_0 (default: delta2^2/c, stationary)",
     )
     r = parser.add_argument_group("ensemble")
-    r.add_argument("--paths", type=int, default=100000, help="number of paths (100000)")
+    r.add_argument(
+        "--paths", type=_count("--paths"), default=100000, help="number of paths (100000; 1e7 ok)"
+    )
     r.add_argument(
         "--s",
         type=_float_list,
@@ -85,7 +108,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     o.add_argument("--bins", type=int, default=80, help="histogram bins per s (80)")
     o.add_argument(
         "--max-samples",
-        type=int,
+        type=_count("--max-samples"),
         default=1_000_000,
         help="store at most this many sample rows (histograms use all; 1e6)",
     )
@@ -97,52 +120,32 @@ def _err(msg: str) -> int:
     return 2
 
 
-def _sample_moments(x):
-    import numpy as np
-
-    n = x.shape[0]
-    mu = x.mean(0)
-    d = x - mu
-    v = (d**2).mean(0)
-    m3 = (d**3).mean(0)
-    m4 = (d**4).mean(0)
-    m6 = (d**6).mean(0)
-    return {
-        "mean": mu,
-        "mean_se": np.sqrt(v / n),
-        "var": v,
-        "var_se": np.sqrt(np.maximum(m4 - v**2, 0) / n),
-        "m3": m3,
-        "m3_se": np.sqrt(np.maximum(m6 - m3**2 - 6 * m4 * v + 9 * v**3, 0) / n),
-    }
+# the KDE of the plot uses the first rows (theory.predicted_theta_distributions)
+_KDE_SAMPLES = 20000
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
+    from theory import DiffraxEngine, FastEngine, ModelParams, ensemble_statistics
 
-    from theory import ModelParams, mean_angle_variance, nonlinear_moments, simulate_paths
+    from ..sde_ensemble import OutputError, check_outputs, plot_ensemble, write_ensemble
 
     out = Path(args.out)
-    if out.suffix not in (".h5", ".hdf5", ".npz"):
-        return _err(f"--out {out}: the suffix must be .h5, .hdf5 or .npz")
-    targets = [out] + ([] if args.no_plot else [out.with_suffix(".png"), out.with_suffix(".pdf")])
-    existing = [str(p) for p in targets if p.exists()]
-    if existing and not args.force:
-        return _err(f"refusing to overwrite {', '.join(existing)} (use --force)")
-    if not out.parent.exists():
-        return _err(f"--out {out}: directory {out.parent} does not exist")
+    try:
+        check_outputs(out, plot=not args.no_plot, force=args.force)
+    except OutputError as exc:
+        return _err(str(exc))
     if args.paths < 1:
         return _err(f"--paths must be >= 1, got {args.paths}")
     if args.bins < 1:
         return _err(f"--bins must be >= 1, got {args.bins}")
     if args.max_samples < 0:
         return _err(f"--max-samples must be >= 0, got {args.max_samples}")
+    s = sorted(args.s)
     try:
         d1 = float(args.delta1)
+        a_ok = math.isfinite(args.a) and args.a > 0
         sigma0_2 = (
-            args.sigma0_2
-            if args.sigma0_2 is not None
-            else (d1 * d1 / args.a if args.a > 0 else 0.0)
+            args.sigma0_2 if args.sigma0_2 is not None else (d1 * d1 / args.a if a_ok else 0.0)
         )
         params = ModelParams(
             a=args.a,
@@ -153,56 +156,26 @@ def run(args: argparse.Namespace) -> int:
             sigma0_2=sigma0_2,
             phi0_var=args.phi0_var,
         )
-    except ValueError as exc:
-        return _err(str(exc))
-    s = np.asarray(sorted(args.s), dtype=np.float64)
-    try:
-        res = simulate_paths(
+        opts = {"dt": args.dt} | (
+            {} if args.chunk_size is None else {"chunk_size": args.chunk_size}
+        )
+        if args.method == "fast":
+            engine = FastEngine(**opts)
+        else:
+            engine = DiffraxEngine(solver=args.solver, **opts)
+        keep = max(args.max_samples, 0 if args.no_plot else _KDE_SAMPLES)
+        res = ensemble_statistics(
             params,
             s,
             args.paths,
             seed=args.seed,
-            method=args.method,
-            dt=args.dt,
-            chunk_size=args.chunk_size,
+            engine=engine,
+            bins=args.bins,
+            keep_samples=keep,
             progress=not args.no_progress,
-            solver=args.solver,
         )
     except ValueError as exc:
-        return _err(str(exc))
-    Theta = res.Theta
-    mom = _sample_moments(Theta)
-    if params.b == 0.0:
-        ex_var = np.asarray(
-            mean_angle_variance(
-                s, a=params.a, sigma_eq2=params.sigma_eq2, sigma0_2=params.sigma0_2
-            ),
-            dtype=np.float64,
-        )
-        exact = {"mean": np.zeros_like(s), "var": ex_var, "m3": np.zeros_like(s)}
-    else:
-        nm = nonlinear_moments(s, **params.moment_kwargs())
-        exact = {"mean": nm.Theta_mean, "var": nm.Theta_var, "m3": nm.Theta_m3}
-    # histograms over all paths, range mean +- 6 exact sd (clipped counts reported)
-    edges = np.empty((len(s), args.bins + 1))
-    counts = np.empty((len(s), args.bins), dtype=np.int64)
-    outside = np.empty(len(s), dtype=np.int64)
-    for k in range(len(s)):
-        sd = math.sqrt(max(exact["var"][k], 0.0)) or float(np.std(Theta[:, k])) or 1.0
-        lo, hi = exact["mean"][k] - 6 * sd, exact["mean"][k] + 6 * sd
-        counts[k], edges[k] = np.histogram(Theta[:, k], bins=args.bins, range=(lo, hi))
-        outside[k] = Theta.shape[0] - counts[k].sum()
-    n_keep = min(args.max_samples, Theta.shape[0])
-    payload = {
-        "s": s,
-        "Theta": Theta[:n_keep],
-        "hist_edges": edges,
-        "hist_counts": counts,
-        "hist_outside": outside,
-        "n_paths": np.int64(Theta.shape[0]),
-        **{f"ensemble_{k}": v for k, v in mom.items()},
-        **{f"exact_{k}": v for k, v in exact.items()},
-    }
+        return _err(str(exc).replace("n_paths=", "--paths "))
     attrs = {
         "a": params.a,
         "b": params.b,
@@ -216,82 +189,22 @@ def run(args: argparse.Namespace) -> int:
         "solver": args.solver,
         "dt": args.dt,
         "seed": args.seed,
-        "chunk_size": res.meta["chunk_size"],
-        "exact_source": "Thvar (theory.mean_angle_variance)"
-        if params.b == 0
-        else "theory.nonlinear_moments",
+        "chunk_size": res.diagnostics.chunk_size,
+        "exact_source": res.exact.source,
     }
-    if out.suffix == ".npz":
-        np.savez(out, **payload, **{f"attr_{k}": np.asarray(v) for k, v in attrs.items()})
-    else:
-        import h5py
-
-        with h5py.File(out, "w") as f:
-            for k, v in payload.items():
-                f.create_dataset(k, data=v)
-            for k, v in attrs.items():
-                f.attrs[k] = v
-    print(f"wrote {out} ({Theta.shape[0]} paths, s = {s.tolist()})")
+    try:
+        write_ensemble(out, res, attrs, max_samples=args.max_samples)
+    except OSError as exc:
+        return _err(f"--out {out}: {exc.strerror or exc}")
+    mom, exact = res.moments, res.exact
+    print(f"wrote {out} ({res.n_paths} paths, s = {res.s.tolist()})")
     print(f"{'s':>8} {'<Theta>':>11} {'exact':>11} {'Var':>11} {'exact':>11} {'z(var)':>7}")
-    for k in range(len(s)):
-        z = (mom["var"][k] - exact["var"][k]) / mom["var_se"][k] if mom["var_se"][k] > 0 else 0
+    for k, sk in enumerate(res.s):
         print(
-            f"{s[k]:8.3g} {mom['mean'][k]:11.4e} {exact['mean'][k]:11.4e} "
-            f"{mom['var'][k]:11.4e} {exact['var'][k]:11.4e} {z:7.2f}"
+            f"{sk:8.3g} {mom.mean[k]:11.4e} {exact.mean[k]:11.4e} "
+            f"{mom.var[k]:11.4e} {exact.var[k]:11.4e} {res.z_var[k]:7.2f}"
         )
     if not args.no_plot:
-        _plot(params, s, Theta, edges, counts, exact, out)
+        plot_ensemble(out, params, res)
         print(f"wrote {out.with_suffix('.png')} and {out.with_suffix('.pdf')}")
     return 0
-
-
-def _plot(params, s, Theta, edges, counts, exact, out: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from theory import predicted_theta_distributions
-
-    dists = predicted_theta_distributions(params, s, samples=Theta)
-    ncol = min(len(s), 4)
-    nrow = math.ceil(len(s) / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
-    n = Theta.shape[0]
-    for k, ax in enumerate(axes.ravel()):
-        if k >= len(s):
-            ax.set_visible(False)
-            continue
-        w = np.diff(edges[k])
-        centres = 0.5 * (edges[k][1:] + edges[k][:-1])
-        ax.step(centres, counts[k] / (n * w), where="mid", color="0.4", lw=1, label="ensemble")
-        x = np.linspace(edges[k][0], edges[k][-1], 400)
-        d = dists[k]
-        gauss = np.exp(-0.5 * (x - d.mean) ** 2 / d.var) / math.sqrt(2 * math.pi * d.var)
-        if d.gaussian:
-            ax.plot(x, gauss, "C0", label="exact Gaussian (Thvar)")
-        else:
-            ax.plot(x, d.pdf(x), "C1", label="KDE")
-            ax.plot(x, gauss, "C0--", lw=1, label="Gaussian, exact mean/var")
-            ax.text(
-                0.02,
-                0.97,
-                f"mean {d.mean:.3g}\nvar {d.var:.3g}\nskew {d.skewness:.3g}",
-                transform=ax.transAxes,
-                va="top",
-                fontsize=7,
-            )
-        ax.set_title(f"s = {s[k]:g}", fontsize=9)
-        ax.set_xlabel(r"$\Theta$ (rad)")
-        if k == 0:
-            ax.legend(fontsize=7, loc="upper right")
-    fig.suptitle(
-        f"Theta(s): a={params.a:g}, b={params.b:g}, c={params.c:g}, "
-        f"D1={params.delta1:.3g}, D2={params.delta2:.3g}, n={n}",
-        fontsize=9,
-    )
-    fig.tight_layout()
-    fig.savefig(out.with_suffix(".png"), dpi=120)
-    fig.savefig(out.with_suffix(".pdf"))
-    plt.close(fig)
