@@ -6,7 +6,15 @@ import math
 import numbers
 import os
 
-__all__ = ["available_cpus", "check_dt", "check_n_paths", "check_seed", "is_positive_int"]
+__all__ = [
+    "available_cpus",
+    "check_dt",
+    "check_n_paths",
+    "check_params",
+    "check_seed",
+    "is_positive_int",
+    "progress_bar",
+]
 
 
 def is_positive_int(x: object) -> bool:
@@ -37,6 +45,17 @@ def check_dt(dt: object) -> float:
     ):
         raise ValueError(f"simulate_paths: dt must be a finite real number > 0, got {dt!r}")
     return float(dt)
+
+
+def check_params(params: object):
+    """`params` if it is a `ModelParams` (validated at its construction), else TypeError."""
+    from ..params import ModelParams
+
+    if not isinstance(params, ModelParams):
+        raise TypeError(
+            f"simulate_paths: params must be a ModelParams, got {type(params).__name__}"
+        )
+    return params
 
 
 def available_cpus() -> int:

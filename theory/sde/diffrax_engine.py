@@ -23,8 +23,14 @@ from typing import Any
 import numpy as np
 
 from ..params import ModelParams
-from ._checks import check_dt, check_n_paths, check_seed, is_positive_int, progress_bar
-from .fast import _check_params
+from ._checks import (
+    check_dt,
+    check_n_paths,
+    check_params,
+    check_seed,
+    is_positive_int,
+    progress_bar,
+)
 from .grid import check_lengths, grid_points, interval_steps
 from .result import EngineDiagnostics, PathChunk, SDEPaths
 
@@ -210,7 +216,7 @@ class DiffraxEngine:
     def diagnostics(
         self, params: ModelParams, s: Sequence[float] | np.ndarray, n_paths: int, *, seed: int
     ) -> EngineDiagnostics:
-        _check_params(params)
+        check_params(params)
         n_steps, h, _ = self._grid(check_lengths(s))
         n = check_n_paths(n_paths)
         cs = min(self.chunk_size, n)
@@ -242,7 +248,7 @@ class DiffraxEngine:
         Each chunk is computed inside the float64 scope; the caller's code between chunks
         runs outside it.
         """
-        p = _check_params(params)
+        p = check_params(params)
         s_arr = check_lengths(s)
         n_paths = check_n_paths(n_paths)
         seed = check_seed(seed)

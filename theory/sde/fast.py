@@ -36,6 +36,7 @@ from ._checks import (
     available_cpus,
     check_dt,
     check_n_paths,
+    check_params,
     check_seed,
     is_positive_int,
     progress_bar,
@@ -46,14 +47,6 @@ from .result import EngineDiagnostics, PathChunk, SDEPaths
 from .transitions import StepCoefficients, step_coefficients
 
 __all__ = ["FastEngine", "paired_levels"]
-
-
-def _check_params(params: object) -> ModelParams:
-    if not isinstance(params, ModelParams):
-        raise TypeError(
-            f"simulate_paths: params must be a ModelParams, got {type(params).__name__}"
-        )
-    return params
 
 
 @dataclass(frozen=True)
@@ -91,7 +84,7 @@ class FastEngine:
     # ------------------------------------------------------------------ planning
     def plan(self, params: ModelParams, s: Sequence[float] | np.ndarray) -> StepCoefficients:
         """The grid and exact coefficients for `params` at lengths `s` (validates both)."""
-        p = _check_params(params)
+        p = check_params(params)
         s_arr = check_lengths(s)
         n_steps, h = interval_steps(s_arr, self.dt, exact_linear=(p.b == 0.0))
         return step_coefficients(p, n_steps, h)
@@ -99,7 +92,7 @@ class FastEngine:
     def diagnostics(
         self, params: ModelParams, s: Sequence[float] | np.ndarray, n_paths: int, *, seed: int
     ) -> EngineDiagnostics:
-        p = _check_params(params)
+        p = check_params(params)
         n_steps, h = interval_steps(check_lengths(s), self.dt, exact_linear=(p.b == 0.0))
         n = check_n_paths(n_paths)
         return EngineDiagnostics(
@@ -131,7 +124,7 @@ class FastEngine:
         The same paths as `simulate` (bit for bit).  With `out` = (Theta, theta, phi)
         arrays of shape (n_paths, len(s)) the chunks are views into them.
         """
-        p = _check_params(params)
+        p = check_params(params)
         s_arr = check_lengths(s)
         n = check_n_paths(n_paths)
         seed = check_seed(seed)
