@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -24,39 +23,31 @@ SUFFIXES = (".h5", ".hdf5", ".npz")
 
 
 class OutputError(ValueError):
-    """An output path that cannot be written (named, before any work)."""
+    """An output of `bridgestat sde` that cannot be written (named, before any work)."""
 
 
 def check_outputs(out: Path, *, plot: bool, force: bool) -> list[Path]:
     """Every file `bridgestat sde` would write, checked before any work.
 
-    Refuses (`OutputError`) a bad suffix, a missing or non-directory parent, a folder that
-    cannot be written (a probe file is created and removed there: this also catches
-    /proc, read-only mounts and root-owned folders, where access() would not), a target
-    that is a directory, and an existing file without `force`.  Creates nothing.
+    Refuses (`OutputError`) a bad suffix, then each target with the shared check of
+    `validation.outputs.check_output_file` (missing parent, a parent that is a file, a
+    folder that cannot be written -- probed, so /proc and read-only mounts are caught
+    even for root --, a target that is a folder), and an existing file without `force`.
+    Creates nothing.
     """
+    from .outputs import OutputPathError, check_output_file
+
     if out.suffix not in SUFFIXES:
         raise OutputError(f"--out {out}: the suffix must be .h5, .hdf5 or .npz")
     targets = [out] + ([out.with_suffix(".png"), out.with_suffix(".pdf")] if plot else [])
-    parent = out.parent
-    if not parent.exists():
-        raise OutputError(f"--out {out}: directory {parent} does not exist")
-    if not parent.is_dir():
-        raise OutputError(f"--out {out}: {parent} is not a directory")
-    for t in targets:
-        if t.is_dir():
-            raise OutputError(f"--out {out}: {t} is a directory")
+    try:
+        for t in targets:
+            check_output_file(t)
+    except OutputPathError as exc:
+        raise OutputError(str(exc)) from None
     existing = [str(t) for t in targets if t.exists()]
     if existing and not force:
         raise OutputError(f"refusing to overwrite {', '.join(existing)} (use --force)")
-    try:
-        fd, probe = tempfile.mkstemp(prefix=".bridgestat-probe-", dir=parent)
-    except OSError as exc:
-        raise OutputError(
-            f"--out {out}: cannot write in {parent} ({exc.strerror or exc})"
-        ) from None
-    os.close(fd)
-    os.unlink(probe)
     return targets
 
 

@@ -121,8 +121,8 @@ def test_sde_absurd_paths_refused_before_work(tmp_path, capsys):
     [
         ("/proc/x.h5", "cannot write"),
         ("{tmp}/missing/x.h5", "does not exist"),
-        ("{tmp}/file.txt/x.h5", "not a directory"),
-        ("{tmp}/adir.h5", "is a directory"),
+        ("{tmp}/file.txt/x.h5", "is a file, not a folder"),
+        ("{tmp}/adir.h5", "is a folder, not a file"),
     ],
 )
 def test_sde_bad_output_path_named_before_work(tmp_path, capsys, where, match):
