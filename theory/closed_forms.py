@@ -336,7 +336,11 @@ def vertical_extension_variance(
     xp = _namespace(s)
     v = mean_angle_variance(s, a=a, sigma_eq2=sigma_eq2, sigma0_2=sigma0_2)
     s = _float(xp, s)
-    return s * s * v
+    # s -> inf: s^2 <Theta^2> grows like 2 sigma_eq^2 s / a (inf, not inf * 0 = nan)
+    at_inf = xp.isinf(s)
+    s_fin = xp.where(at_inf, 1.0, s)
+    out = xp.where(at_inf, xp.inf, s_fin * s_fin * v)
+    return out
 
 
 # ----------------------------------------------------------------------------- lengths

@@ -284,3 +284,11 @@ def test_mean_angle_variance_limits_at_zero_and_infinity():
     out = theory.mean_angle_variance(np.array([0.0, np.inf]), **kw)
     assert out[0] == 0.02 and out[1] == 0.0
     assert theory.mean_angle_variance_stationary(np.inf, a=0.55, sigma_eq2=0.093) == 0.0
+
+
+def test_vertical_extension_variance_grows_without_bound():
+    # zed: s^2 <Theta^2>(s) ~ 2 sigma_eq^2 s / a, so the limit s -> inf is inf (not inf * 0)
+    kw = dict(a=0.55, sigma_eq2=0.093, sigma0_2=0.02)
+    out = theory.vertical_extension_variance(np.array([1e8, np.inf]), **kw)
+    assert out[1] == np.inf
+    assert out[0] == pytest.approx(2 * 0.093 * 1e8 / 0.55, rel=1e-7)

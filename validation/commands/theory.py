@@ -58,8 +58,16 @@ def run(args: argparse.Namespace) -> int:
         print(sp.pretty(expr, use_unicode=True) if args.pretty else f"    {lhs} = {sp.latex(expr)}")
         if c.matched is not None:
             print(f"    check: {c.how}")
+    from theory import symbolic
+
+    where = (
+        "read from the on-disk cache of an earlier run with the same sources and sympy "
+        "(BRIDGESTAT_NO_CACHE=1 derives afresh)"
+        if symbolic.derivations_cached()
+        else "derived"
+    )
     print(
-        f"\n{len(d.checks)} derivations in {d.elapsed:.2f} s wall ({d.cpu:.2f} s CPU): "
+        f"\n{len(d.checks)} derivations {where} in {d.elapsed:.2f} s wall ({d.cpu:.2f} s CPU): "
         f"{d.n_matched} matched, {d.n_mismatched} mismatched, {d.n_unprinted} without a printed "
         "form"
     )
