@@ -39,7 +39,7 @@ def check_derivations_file(
         raise OutputPathError(
             f"{what} {p}: file exists; refusing to overwrite (pass --force to replace it)"
         )
-    return check_output_file(p, force=True, what=what)  # existence decided above
+    return check_output_file(p, what=what)  # existence decided above
 
 
 @dataclasses.dataclass(frozen=True)
