@@ -15,22 +15,50 @@ simulator packing to compare.
 
 1. *Candidates*: the spheres in contact with i (from a contact list, or centre distance
    ``<= (d_i + d_j)/2 + contact_tol``, `sim.contacts`) whose centre is at most
-   `max_rise` above i's centre (default ``None``: every contact). Supports above the
-   centre must be admitted, since of two mutually stabilised spheres one is the higher:
-   in restructured simulator packings (N = 2200, 3 cycles) 34 % of the recorded
-   triplet contacts lie above the sphere's centre and 10 % more than 0.66 d above it.
-   On that packing the default (``rule="lowest"``, no rise limit) reproduces the
-   recorded triplet of 82 % of the spheres (4 of 2200 without a stable triplet;
-   fraction in bridges 0.90 against 0.89 recorded), against 55 % with
-   ``max_rise=0.5`` (704 without) and 46-55 % for the other rules.
+   `max_rise` above i's centre (default ``None``: every contact; `max_rise` applies to
+   every rule). Supports above the centre must be admitted, since of two mutually
+   stabilised spheres one is the higher: in restructured simulator packings (N = 2200,
+   3 cycles) 34 % of the recorded triplet contacts lie above the sphere's centre and
+   10 % more than 0.66 d above it. On that packing the default (``rule="lowest"``, no
+   rise limit) reproduces the recorded triplet of 82 % of the spheres (4 of 2200
+   without a stable triplet; fraction in bridges 0.90 against 0.89 recorded), against
+   55 % with ``max_rise=0.5`` (704 without).
 2. *Stable triplets*: every three candidates whose triangle of contact points, projected
    on the x-y plane, contains the vertical projection of i's centre (barycentric
    coordinates all ``>= -inside_tol``; the paper's triangle test).
-3. *Choice* (`rule`): ``"lowest"`` (default) -- the triplet with the lowest sum of
-   support-centre heights (the most likely resting place under gravity);
-   ``"largest_area"`` -- the largest projected contact triangle; ``"most_central"`` --
-   the triplet whose smallest barycentric coordinate of the centre is largest (the most
-   stable against tipping). Exact ties go to the lowest ids.
+3. *Admissible triplets* (rules ``largest_area``, ``most_central``, ``force``): the
+   stable triplets with the fewest supports above i's centre, and among those the ones
+   whose top support is no higher than the lowest top support any of them reaches
+   (when that top is above the centre; otherwise every such triplet lies wholly below
+   the centre and is admissible). A support above the centre pushes i down, so it is
+   taken only where i cannot rest otherwise (mutual stabilisation), and then the lowest
+   such. Without this restriction these rules prefer supports high around the equator
+   (a wide projected triangle, a centred projection): on a restructured simulator
+   packing (N = 1000, 8 x 8, 3 cycles; fraction in bridges 0.86, largest bridge 61
+   spheres with ``lowest``) 42-45 % of the chosen supports lay above the centre
+   instead of 26 %, nearly every contact pair became mutual, and the bridges merged
+   into one of 905 (``largest_area``) or 783 (``most_central``) spheres, fraction
+   0.95-0.96. Restricted: 26 % above, largest bridge 169 / 147, fraction 0.87.
+4. *Choice* (`rule`, one of `TRIPLET_RULES`):
+
+   - ``"lowest"`` (default): among all stable triplets, the lowest sum of
+     support-centre heights (the most likely resting place under gravity);
+   - ``"largest_area"``: the admissible triplet with the largest projected contact
+     triangle;
+   - ``"most_central"``: the admissible triplet whose smallest barycentric coordinate of
+     the centre is largest (the most stable against tipping);
+   - ``"force"`` (packings with measured contact forces, `contact_forces`): the
+     admissible triplet that carries the most load, by its weakest member: the largest
+     smallest measured normal force of its three contacts, ties by the largest sum of
+     the three. A triplet's support is only as strong as its weakest contact, so a
+     triplet with one idle contact (force ~ 0, a contact in the list that carries
+     nothing) loses to one whose three contacts are all loaded;
+   - ``"random"``: the control, a stable triplet drawn uniformly among all of i's
+     stable triplets (no admissibility restriction), independently per sphere from
+     `numpy.random.default_rng(seed)`; reproducible from `seed`.
+
+   Exact ties go to the triplet enumerated first (candidates ordered by height, then
+   by id).
 
 A mobile sphere touching the floor (``z - d/2 - floor_z <= contact_tol``, when a floor
 height is given) is held by the floor alone (its contact point is straight below the
@@ -51,7 +79,8 @@ from ..packing import FLOOR, NO_SUPPORT, Packing
 
 __all__ = ["TRIPLET_RULES", "TripletReport", "infer_supports"]
 
-TRIPLET_RULES = ("lowest", "largest_area", "most_central")
+TRIPLET_RULES = ("lowest", "largest_area", "most_central", "force", "random")
+_LOWEST, _LARGEST_AREA, _MOST_CENTRAL, _FORCE, _RANDOM = range(len(TRIPLET_RULES))
 _MAX_CANDIDATES = 24
 
 
@@ -66,7 +95,10 @@ class TripletReport:
     - `n_ambiguous`: spheres with more than one stable candidate triplet (the rule chose);
     - `n_truncated`: spheres with more than 24 candidate contacts (only the 24 lowest
       were tried);
-    - `rule`, `contact_tol`, `max_rise`, `n_contacts`.
+    - `n_support_above`: mobile spheres whose chosen triplet has a support centre above
+      their own centre (mutual stabilisation; ``largest_area`` / ``most_central`` /
+      ``force`` take one only where no load-bearing triplet exists);
+    - `rule`, `contact_tol`, `max_rise`, `n_contacts`, `seed` (``rule="random"``).
     """
 
     n_mobile: int
@@ -76,23 +108,62 @@ class TripletReport:
     n_ambiguous: int
     n_truncated: int
     n_contacts: int
+    n_support_above: int
     rule: str
     contact_tol: float
     max_rise: float | None
+    seed: int | None = None
 
     def to_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)
 
 
+@nb.njit(cache=True, inline="always")
+def _triangle(ax, ay, bx, by, cx, cy):  # pragma: no cover
+    """Smallest barycentric coordinate of the origin in the triangle (a, b, c) of
+    projected contact points (-inf for a degenerate triangle) and twice its area."""
+    ux = bx - ax
+    uy = by - ay
+    vx = cx - ax
+    vy = cy - ay
+    det = ux * vy - uy * vx
+    if abs(det) < 1e-14:
+        return -np.inf, 0.0
+    px = -ax
+    py = -ay
+    lb = (px * vy - py * vx) / det
+    lc = (ux * py - uy * px) / det
+    la = 1.0 - lb - lc
+    return min(la, min(lb, lc)), abs(det)
+
+
 @nb.njit(cache=True)
 def _infer_kernel(
-    pts, lx, ly, radius, is_base, on_floor, nptr, nbr, max_rise, rule, inside_tol, out, nstable
+    pts,
+    lx,
+    ly,
+    radius,
+    is_base,
+    on_floor,
+    nptr,
+    nbr,
+    nforce,
+    max_rise,
+    rule,
+    inside_tol,
+    uniform,
+    out,
+    nstable,
+    above,
 ):  # pragma: no cover
     n = pts.shape[0]
     cand = np.empty(_MAX_CANDIDATES, dtype=np.int64)
     cx = np.empty(_MAX_CANDIDATES)
     cy = np.empty(_MAX_CANDIDATES)
     cz = np.empty(_MAX_CANDIDATES)
+    cf = np.empty(_MAX_CANDIDATES)
+    # rules that choose among the admissible triplets only (module docstring)
+    restricted = rule == _LARGEST_AREA or rule == _MOST_CENTRAL or rule == _FORCE
     truncated = 0
     for i in range(n):
         if is_base[i]:
@@ -125,56 +196,86 @@ def _infer_kernel(
                 cx[pos] = cx[pos - 1]
                 cy[pos] = cy[pos - 1]
                 cz[pos] = cz[pos - 1]
+                cf[pos] = cf[pos - 1]
                 pos -= 1
             cand[pos] = j
             # contact point relative to the centre, projected (x, y); cz: height of j
             cx[pos] = radius[i] * dx / dist
             cy[pos] = radius[i] * dy / dist
             cz[pos] = dz
+            cf[pos] = nforce[q]
             m += 1
         if cut:
             truncated += 1
+        # sweep 0: every stable triplet (count, lowest reachable top support, and the
+        # choice of the unrestricted rule); sweep 1: the restricted rules among the
+        # admissible triplets, or the k-th stable triplet for the random control
         best = -np.inf
+        best2 = -np.inf
+        pa = -1
+        pb = -1
+        pc = -1
         count = 0
-        ba = -1
-        bb = -1
-        bc = -1
-        for a in range(m):
-            for b in range(a + 1, m):
-                for c in range(b + 1, m):
-                    ux = cx[b] - cx[a]
-                    uy = cy[b] - cy[a]
-                    vx = cx[c] - cx[a]
-                    vy = cy[c] - cy[a]
-                    det = ux * vy - uy * vx
-                    if abs(det) < 1e-14:
-                        continue
-                    # barycentric coordinates of the origin
-                    px = -cx[a]
-                    py = -cy[a]
-                    lb = (px * vy - py * vx) / det
-                    lc = (ux * py - uy * px) / det
-                    la = 1.0 - lb - lc
-                    lmin = min(la, min(lb, lc))
-                    if lmin < -inside_tol:
-                        continue
-                    count += 1
-                    if rule == 0:
-                        score = -(cz[a] + cz[b] + cz[c])
-                    elif rule == 1:
-                        score = abs(det)
-                    else:
-                        score = lmin
-                    if score > best:
-                        best = score
-                        ba = a
-                        bb = b
-                        bc = c
+        top_min = np.inf
+        up_min = 4
+        for sweep in range(2):
+            if sweep == 1:
+                if count == 0 or not (restricted or rule == _RANDOM):
+                    break
+                target = min(int(uniform[i] * count), count - 1)
+                ceiling = max(top_min, 0.0)
+                best = -np.inf
+                best2 = -np.inf
+            k = 0
+            for a in range(m):
+                for b in range(a + 1, m):
+                    for c in range(b + 1, m):
+                        lmin, area = _triangle(cx[a], cy[a], cx[b], cy[b], cx[c], cy[c])
+                        if lmin < -inside_tol:
+                            continue
+                        # candidates are sorted by height: cz[c] is the top support
+                        n_up = (cz[a] > 0.0) + (cz[b] > 0.0) + (cz[c] > 0.0)
+                        if sweep == 0:
+                            count += 1
+                            if n_up < up_min:
+                                up_min = n_up
+                                top_min = cz[c]
+                            elif n_up == up_min:
+                                top_min = min(top_min, cz[c])
+                            if restricted or rule == _RANDOM:
+                                continue
+                            score = -(cz[a] + cz[b] + cz[c])  # lowest
+                            score2 = 0.0
+                        elif rule == _RANDOM:
+                            if k == target:
+                                pa = a
+                                pb = b
+                                pc = c
+                            k += 1
+                            continue
+                        else:
+                            if n_up > up_min or cz[c] > ceiling:
+                                continue
+                            score2 = 0.0
+                            if rule == _LARGEST_AREA:
+                                score = area
+                            elif rule == _MOST_CENTRAL:
+                                score = lmin
+                            else:  # force: the weakest of the three, then their sum
+                                score = min(cf[a], min(cf[b], cf[c]))
+                                score2 = cf[a] + cf[b] + cf[c]
+                        if score > best or (score == best and score2 > best2):
+                            best = score
+                            best2 = score2
+                            pa = a
+                            pb = b
+                            pc = c
         nstable[i] = count
         if count > 0:
-            out[i, 0] = cand[ba]
-            out[i, 1] = cand[bb]
-            out[i, 2] = cand[bc]
+            out[i, 0] = cand[pa]
+            out[i, 1] = cand[pb]
+            out[i, 2] = cand[pc]
+            above[i] = cz[pc] > 0.0
     return truncated
 
 
@@ -182,11 +283,13 @@ def infer_supports(
     packing: Packing,
     *,
     contact_pairs: np.ndarray | None = None,
+    contact_forces: np.ndarray | None = None,
     contact_tol: float = DEFAULT_CONTACT_TOL,
     rule: str = "lowest",
     max_rise: float | None = None,
     floor_z: float | None = None,
     inside_tol: float = 1e-12,
+    seed: int | None = None,
 ) -> tuple[Packing, TripletReport]:
     """Infer every mobile sphere's supporting triplet from its contacts (module docstring).
 
@@ -196,11 +299,17 @@ def infer_supports(
       ``stable`` are replaced.
     - `contact_pairs`: optional ``(M, 2)`` sphere-index pairs (a contact list from the
       code that made the packing); default: `sim.contacts` within `contact_tol`.
+    - `contact_forces`: optional ``(M,)`` measured normal force of each row of
+      `contact_pairs` (required by, and only read by, ``rule="force"``; a pair listed
+      twice keeps its larger force).
     - `contact_tol`: contact tolerance on the gap (diameters), also for the floor.
-    - `rule`: ``"lowest"``, ``"largest_area"`` or ``"most_central"``.
-    - `max_rise`: largest height of a support's centre above the sphere's (None: any).
+    - `rule`: one of `TRIPLET_RULES`: ``"lowest"``, ``"largest_area"``,
+      ``"most_central"``, ``"force"``, ``"random"``.
+    - `max_rise`: largest height of a support's centre above the sphere's (None: any);
+      applies to every rule.
     - `floor_z`: height of a flat floor (None: no floor contacts).
     - `inside_tol`: tolerance of the triangle test on barycentric coordinates.
+    - `seed`: seed of ``rule="random"`` (required there, `numpy.random.default_rng`).
 
     Returns the packing with inferred ``supports`` / ``stable`` and a `TripletReport`.
     """
@@ -211,9 +320,22 @@ def infer_supports(
         raise ValueError(f"infer_supports: contact_tol must be >= 0, got {contact_tol}")
     if max_rise is not None and not np.isfinite(float(max_rise)):
         raise ValueError(f"infer_supports: max_rise must be finite or None, got {max_rise}")
+    if rule == "force" and contact_forces is None:
+        raise ValueError(
+            "infer_supports: rule='force' needs contact_forces (the measured normal force of "
+            "each contact in contact_pairs, e.g. from a LAMMPS local dump)"
+        )
+    if contact_forces is not None and contact_pairs is None:
+        raise ValueError("infer_supports: contact_forces needs contact_pairs (one force per row)")
+    if rule == "random":
+        if seed is None or isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            raise ValueError(f"infer_supports: rule='random' needs an integer seed, got {seed!r}")
+        if seed < 0:
+            raise ValueError(f"infer_supports: seed must be >= 0, got {seed}")
     n = packing.n
     if contact_pairs is None:
         pairs = contacts(packing, tol=contact_tol)
+        forces = np.zeros(pairs.shape[0])
     else:
         pairs = np.asarray(contact_pairs)
         if pairs.size == 0:
@@ -228,11 +350,28 @@ def infer_supports(
         if np.any(bad):
             r = int(np.argwhere(bad)[0][0])
             raise ValueError(f"infer_supports: contact_pairs[{r}] = {pairs[r].tolist()} invalid")
-        pairs = np.unique(np.sort(pairs, axis=1), axis=0)
+        if contact_forces is None:
+            forces = np.zeros(pairs.shape[0])
+        else:
+            forces = np.asarray(contact_forces, dtype=float)
+            if forces.shape != (pairs.shape[0],):
+                raise ValueError(
+                    f"infer_supports: contact_forces must have shape ({pairs.shape[0]},) "
+                    f"(one per contact pair), got {forces.shape}"
+                )
+            if not np.all(np.isfinite(forces)):
+                r = int(np.argwhere(~np.isfinite(forces))[0][0])
+                raise ValueError(f"infer_supports: contact_forces[{r}] = {forces[r]} not finite")
+        pairs, inv = np.unique(np.sort(pairs, axis=1), axis=0, return_inverse=True)
+        merged = np.full(pairs.shape[0], -np.inf)
+        np.maximum.at(merged, inv.ravel(), forces)
+        forces = merged
     ei = np.concatenate([pairs[:, 0], pairs[:, 1]])
     ej = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    ef = np.concatenate([forces, forces])
     order = np.lexsort((ej, ei))
     nbr = ej[order].astype(np.int64)
+    nforce = np.ascontiguousarray(ef[order], dtype=float)
     nptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(ei, minlength=n), out=nptr[1:])
     radius = 0.5 * packing.diameters
@@ -241,8 +380,13 @@ def infer_supports(
         on_floor = np.zeros(n, dtype=bool)
     else:
         on_floor = (pts[:, 2] - radius - float(floor_z) <= contact_tol) & ~packing.is_base
+    if rule == "random":
+        uniform = np.random.default_rng(int(seed)).random(n)
+    else:
+        uniform = np.zeros(n)
     out = np.full((n, 3), NO_SUPPORT, dtype=np.int64)
     nstable = np.zeros(n, dtype=np.int64)
+    above = np.zeros(n, dtype=bool)
     truncated = _infer_kernel(
         pts,
         packing.lx,
@@ -252,11 +396,14 @@ def infer_supports(
         on_floor,
         nptr,
         nbr,
+        nforce,
         np.inf if max_rise is None else float(max_rise),
         TRIPLET_RULES.index(rule),
         float(inside_tol),
+        uniform,
         out,
         nstable,
+        above,
     )
     mobile = ~packing.is_base
     has = (out[:, 0] >= 0) | (out[:, 0] == FLOOR)
@@ -269,8 +416,10 @@ def infer_supports(
         n_ambiguous=int((mobile & ~on_floor & (nstable > 1)).sum()),
         n_truncated=int(truncated),
         n_contacts=int(pairs.shape[0]),
+        n_support_above=int((mobile & above).sum()),
         rule=rule,
         contact_tol=contact_tol,
         max_rise=None if max_rise is None else float(max_rise),
+        seed=None if seed is None else int(seed),
     )
     return packing.replace(supports=out, stable=stable), report
