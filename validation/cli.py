@@ -14,6 +14,7 @@ COMMANDS: dict[str, str] = {
     "calibrate": "validation.commands.calibrate",
     "export": "validation.commands.export",
     "analyze": "validation.commands.analyze",
+    "pour": "validation.commands.pour",
     "reproduce": "validation.commands.reproduce",
     "paper": "validation.commands.paper",
 }
