@@ -38,7 +38,12 @@ simulator packing to compare.
    spheres with ``lowest``) 42-45 % of the chosen supports lay above the centre
    instead of 26 %, nearly every contact pair became mutual, and the bridges merged
    into one of 905 (``largest_area``) or 783 (``most_central``) spheres, fraction
-   0.95-0.96. Restricted: 26 % above, largest bridge 169 / 147, fraction 0.87.
+   0.95-0.96; restricted: 26 % above, largest bridge 169 / 147, fraction 0.87. On a
+   LAMMPS rain pour (N = 2000, 12 x 12, friction 0.5, `sim.dem`): unrestricted largest
+   bridge 1597 / 1283 spheres (fraction 0.94 / 0.90), restricted 35 / 20 (0.83 / 0.82;
+   ``lowest``: 21, 0.80). The ``random`` control is left unrestricted and does merge
+   (largest bridge 1001 of 2000 on that pour): the choice among stable triplets, not
+   the contacts, makes the giant bridge.
 4. *Choice* (`rule`, one of `TRIPLET_RULES`):
 
    - ``"lowest"`` (default): among all stable triplets, the lowest sum of
