@@ -16,9 +16,14 @@ Protocols (`PROTOCOLS`), both starting from rest above a rough base:
   g / gamma_drag = 0.25 sqrt(g d)), which removes the impact energy while the contacts
   form; the drag is then switched off and the packing relaxes again to rest.
 
-A pour ends when the kinetic energy per mobile sphere (translational + rotational) is
-below `ke_tol` (checked every 1000 steps), or after `max_time`; the JSON summary says
-which (``at_rest``).
+A pour is at rest when every mobile sphere but at most ``max(1, floor(moving_fraction
+n))`` has a kinetic energy (translational + rotational) below `ke_tol` (checked every
+1000 steps); it is stopped there, or after `max_time`, and the JSON summary says which
+(``at_rest``) and how many spheres still moved (``n_moving``). The few allowed are
+rattlers: the spring-dashpot model has no rolling resistance, so a loose sphere rolling
+in a pocket of the surface loses almost nothing and can keep the mean kinetic energy
+above any threshold indefinitely (a rain pour at friction 1, N = 2000, stalled at
+6e-7 m g d per sphere, about one sphere at 0.05 sqrt(g d), while the rest was still).
 """
 
 from __future__ import annotations
@@ -102,7 +107,9 @@ class PourConfig:
     - `seed`: integer >= 0 (base, cloud positions);
     - `base_coverage`: area coverage of the rough base (random sequential adsorption at
       z = 1/2, as the simulator's `sim.random_base`), in (0, 0.547);
-    - `ke_tol`: rest criterion, kinetic energy per mobile sphere (m g d);
+    - `ke_tol`: rest criterion, kinetic energy of a mobile sphere (m g d);
+    - `moving_fraction`: fraction of the mobile spheres allowed above `ke_tol` at rest
+      (at least one: `max_moving`);
     - `max_time`: longest simulated time (sqrt(d/g)) before the pour is stopped;
     - `contact`: the `ContactModel`.
     """
@@ -115,6 +122,7 @@ class PourConfig:
     seed: int
     base_coverage: float = 0.5
     ke_tol: float = 1.0e-8
+    moving_fraction: float = 0.001
     max_time: float = 200.0
     contact: ContactModel = ContactModel()
 
@@ -142,8 +150,15 @@ class PourConfig:
             v = float(getattr(self, name))
             if not math.isfinite(v) or v <= 0:
                 raise ValueError(f"PourConfig: {name} must be > 0, got {v}")
+        mf = float(self.moving_fraction)
+        if not 0.0 <= mf < 1.0:
+            raise ValueError(f"PourConfig: moving_fraction must be in [0, 1), got {mf}")
         if not isinstance(self.contact, ContactModel):
             raise TypeError("PourConfig: contact must be a ContactModel")
+
+    def max_moving(self, n_mobile: int) -> int:
+        """Mobile spheres allowed above `ke_tol` at rest: ``max(1, floor(f n))``."""
+        return max(1, int(self.moving_fraction * n_mobile))
 
     @property
     def protocol_params(self) -> Protocol:

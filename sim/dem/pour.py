@@ -7,8 +7,9 @@ pour's files):
   base; f the total force on each sphere);
 - ``contacts.dump``: every touching pair, ``id1 id2 fn`` (normal force, m g);
 - ``pour.json``: the configuration, the LAMMPS engine and version, the number of steps,
-  the simulated and wall time, the final kinetic energy per mobile sphere, whether the
-  rest criterion was met (``at_rest``), and the packing measured on the files as the
+  the simulated and wall time, the final kinetic energy per mobile sphere, the spheres
+  still moving (``n_moving``, above ``ke_tol``), whether the rest criterion was met
+  (``at_rest``, `sim.dem.config`), and the packing measured on the files as the
   analysis reads them (`sim.io`): bulk Phi (`sim.volume_fraction`) and Z, the mean
   number of contacts of the bulk mobile spheres (`sim.bulk_mask`) in ``contacts.dump``
   plus one for each such sphere pressed on the floor (z - 1/2 < 0);
@@ -51,6 +52,7 @@ class PourResult:
     phi: float
     z: float
     kinetic_energy: float
+    n_moving: int
     at_rest: bool
     steps: int
     simulated_time: float
@@ -140,6 +142,7 @@ def pour(
     os.makedirs(out, exist_ok=True)
     base = rough_base(config)
     mobile = cloud(config)
+    n_mobile = len(mobile)
     write_data(os.path.join(out, "initial.data"), config, base, mobile)
     with open(os.path.join(out, "in.pour"), "w") as fh:
         fh.write(deck_text(config, n_mobile=len(mobile)))
@@ -149,6 +152,7 @@ def pour(
     steps = int(_log_value(log, "steps"))
     ke = float(_log_value(log, "ke"))
     max_steps = int(_log_value(log, "max_steps"))
+    moving = int(float(_log_value(log, "moving")))
     packing, pairs, _ = read_pour(out)
     z, n_bulk = _coordination(packing, pairs)
     res = PourResult(
@@ -156,7 +160,8 @@ def pour(
         phi=volume_fraction(packing),
         z=z,
         kinetic_energy=ke,
-        at_rest=bool(ke < config.ke_tol and steps < max_steps),
+        n_moving=moving,
+        at_rest=bool(moving <= config.max_moving(n_mobile) and steps < max_steps),
         steps=steps,
         simulated_time=steps * config.contact.dt,
         wall_time=wall,

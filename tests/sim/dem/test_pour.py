@@ -57,9 +57,11 @@ def test_pour_writes_what_it_reports(at_rest):
     cfg, out, res = at_rest
     info = json.loads((out / "pour.json").read_text())
     assert info["config"]["n"] == 300 and info["config"]["friction"] == 0.5
-    for key in ("phi", "z", "kinetic_energy", "steps", "wall_time", "lammps_version", "at_rest"):
+    keys = ("phi", "z", "kinetic_energy", "n_moving", "steps", "wall_time", "at_rest")
+    for key in keys + ("lammps_version",):
         assert info[key] == res.to_dict()[key]
-    assert res.at_rest and res.kinetic_energy < cfg.ke_tol
+    assert res.at_rest and res.n_moving <= cfg.max_moving(cfg.n) == 1
+    assert res.kinetic_energy < 0.1  # one rattler at most: well below a falling sphere
     assert res.steps < math.ceil(cfg.max_time / cfg.contact.dt)
     assert res.lammps_version and res.n_mobile == 300
     assert res.n_base == len(rough_base(cfg))

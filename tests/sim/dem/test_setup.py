@@ -27,6 +27,7 @@ def _config(**kw):
         ({"seed": -1}, "seed"),
         ({"base_coverage": 0.6}, "base_coverage"),
         ({"ke_tol": 0.0}, "ke_tol"),
+        ({"moving_fraction": 1.0}, "moving_fraction"),
         ({"max_time": float("inf")}, "max_time"),
     ],
 )
@@ -96,6 +97,8 @@ def test_data_file_and_deck(tmp_path):
     assert f"gran/hooke/history {c.kn!r} {c.kt!r} 50.0 25.0 1.0 1" in deck
     assert "fix drag mobile viscous" in deck and deck.count("run 2000000 upto") == 2
     assert "colname 1 id1 colname 2 id2 colname 3 fn" in deck
+    assert "(c_nmoving<=1)" in deck  # 300 spheres: one rattler allowed
+    assert "(c_nmoving<=2)" in deck_text(cfg, n_mobile=2000)
     rain = deck_text(_config(), n_mobile=300)
     assert "viscous" not in rain and rain.count("upto") == 1
 
