@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ..io import read_contacts, read_frame
+from ..io import read_contact_forces, read_frame
 from ..observables import bulk_mask, volume_fraction
 from ..packing import Packing
 from .config import PourConfig
@@ -90,28 +90,8 @@ def read_pour(out: str | os.PathLike[str]) -> tuple[Packing, np.ndarray, np.ndar
         stable=np.ones(frame.n, bool),
         diameters=frame.diameters,
     )
-    cpath = os.path.join(out, "contacts.dump")
-    pairs = read_contacts(cpath, ids=frame.ids)
-    forces = _contact_forces(cpath, frame.ids, pairs)
+    pairs, forces = read_contact_forces(os.path.join(out, "contacts.dump"), ids=frame.ids)
     return packing, pairs, forces
-
-
-def _contact_forces(path: str, ids: np.ndarray, pairs: np.ndarray) -> np.ndarray:
-    """The ``fn`` column of our own local dump, aligned with `pairs` (sorted index
-    pairs, as `read_contacts` returns them)."""
-    with open(path) as fh:
-        lines = fh.read().splitlines()
-    head = max(k for k, ln in enumerate(lines) if ln.startswith("ITEM: ENTRIES"))
-    names = lines[head].split()[2:]
-    rows = np.array([ln.split() for ln in lines[head + 1 :] if ln.strip()], dtype=float)
-    rows = rows.reshape(-1, len(names))
-    order = np.argsort(ids)
-    a = order[np.searchsorted(ids[order], rows[:, names.index("id1")].astype(np.int64))]
-    b = order[np.searchsorted(ids[order], rows[:, names.index("id2")].astype(np.int64))]
-    key = np.sort(np.column_stack([a, b]), axis=1)
-    fn = rows[:, names.index("fn")]
-    lookup = {(int(i), int(j)): f for (i, j), f in zip(key, fn, strict=True)}
-    return np.array([lookup[(int(i), int(j))] for i, j in pairs], dtype=float)
 
 
 def _coordination(packing: Packing, pairs: np.ndarray) -> tuple[float, int]:

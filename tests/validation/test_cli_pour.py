@@ -53,19 +53,17 @@ def test_short_pour_is_read_by_analyze(tmp_path, capsys):
     printed = json.loads(cap.out)
     info = json.loads((out / "pour.json").read_text())
     assert printed["steps"] == info["steps"] == 40000 and info["n_mobile"] == 300
-    rc = main(
-        [
-            "analyze",
-            str(out / "particles.dump"),
-            "--contacts",
-            str(out / "contacts.dump"),
-            "--base-types",
-            "2",
-            "--out",
-            str(tmp_path / "r"),
-        ]
-    )
+    dump, contacts = str(out / "particles.dump"), str(out / "contacts.dump")
+    # no other option: base spheres by type, forces from the fn column
+    rc = main(["analyze", dump, "--contacts", contacts, "--out", str(tmp_path / "r")])
     assert rc == 0
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["n_base"] == info["n_base"]
     assert summary["triplet_inference"]["n_mobile"] == 300
     assert summary["triplet_inference"]["n_contacts"] == info["n_contacts"]
+    rc = main(
+        ["analyze", dump, "--contacts", contacts, "--rule", "force", "--out", str(tmp_path / "f")]
+    )
+    assert rc == 0
+    forced = json.loads((tmp_path / "f" / "summary.json").read_text())
+    assert forced["triplet_inference"]["rule"] == "force"
