@@ -60,7 +60,7 @@ simulator packing to compare.
      nothing) loses to one whose three contacts are all loaded;
    - ``"random"``: the control, a stable triplet drawn uniformly among all of i's
      stable triplets (no admissibility restriction), independently per sphere from
-     `numpy.random.default_rng(seed)`; reproducible from `seed`.
+     `numpy.random.default_rng(seed)`; reproducible from `seed` (default 0).
 
    Exact ties go to the triplet enumerated first (candidates ordered by height, then
    by id).
@@ -294,7 +294,7 @@ def infer_supports(
     max_rise: float | None = None,
     floor_z: float | None = None,
     inside_tol: float = 1e-12,
-    seed: int | None = None,
+    seed: int = 0,
 ) -> tuple[Packing, TripletReport]:
     """Infer every mobile sphere's supporting triplet from its contacts (module docstring).
 
@@ -314,7 +314,8 @@ def infer_supports(
       applies to every rule.
     - `floor_z`: height of a flat floor (None: no floor contacts).
     - `inside_tol`: tolerance of the triangle test on barycentric coordinates.
-    - `seed`: seed of ``rule="random"`` (required there, `numpy.random.default_rng`).
+    - `seed`: seed of ``rule="random"`` (`numpy.random.default_rng`; default 0, so a
+      run is reproducible; the other rules ignore it).
 
     Returns the packing with inferred ``supports`` / ``stable`` and a `TripletReport`.
     """
@@ -333,10 +334,8 @@ def infer_supports(
     if contact_forces is not None and contact_pairs is None:
         raise ValueError("infer_supports: contact_forces needs contact_pairs (one force per row)")
     if rule == "random":
-        if seed is None or isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-            raise ValueError(f"infer_supports: rule='random' needs an integer seed, got {seed!r}")
-        if seed < 0:
-            raise ValueError(f"infer_supports: seed must be >= 0, got {seed}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"infer_supports: seed must be an integer >= 0, got {seed!r}")
     n = packing.n
     if contact_pairs is None:
         pairs = contacts(packing, tol=contact_tol)
@@ -425,6 +424,6 @@ def infer_supports(
         rule=rule,
         contact_tol=contact_tol,
         max_rise=None if max_rise is None else float(max_rise),
-        seed=None if seed is None else int(seed),
+        seed=int(seed) if rule == "random" else None,
     )
     return packing.replace(supports=out, stable=stable), report

@@ -209,8 +209,12 @@ def test_random_rule_is_uniform_and_reproducible():
     a, ra = infer_supports(p, rule="random", seed=7)
     b, _ = infer_supports(p, rule="random", seed=7)
     assert np.array_equal(a.supports, b.supports) and ra.seed == 7
+    c, rc = infer_supports(p, rule="random")  # the default seed, 0
+    d, _ = infer_supports(p, rule="random", seed=0)
+    assert np.array_equal(c.supports, d.supports) and rc.seed == 0
+    assert infer_supports(p, seed=3)[1].seed is None  # only the random rule reads it
     with pytest.raises(ValueError, match="seed"):
-        infer_supports(p, rule="random")
+        infer_supports(p, rule="random", seed="one")
     with pytest.raises(ValueError, match="seed"):
         infer_supports(p, rule="random", seed=-1)
 
