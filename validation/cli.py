@@ -16,6 +16,7 @@ COMMANDS: dict[str, str] = {
     "analyze": "validation.commands.analyze",
     "reproduce": "validation.commands.reproduce",
     "paper": "validation.commands.paper",
+    "study": "validation.commands.study",
 }
 
 

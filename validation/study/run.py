@@ -1,0 +1,748 @@
+"""Running a study: packings, then one analysis per cell, then one per reading.
+
+Layout of the output folder ``DIR``:
+
+- ``DIR/spec.toml``: a copy of the SPEC that was run;
+- ``DIR/runs/{source}-phi{phi}-seed{seed}.h5``: one chain per simulator source, Phi and
+  seed (`sim.run_chain`; an existing file is *resumed*, so a study killed with
+  ``kill -9`` continues its chains where they stopped);
+- ``DIR/pours/{source}-seed{seed}/``: one DEM pour per DEM source and seed
+  (`sim.dem.pour`; a pour folder without ``pour.json`` is an interrupted pour: it is
+  moved aside to ``.old-<UTC time>`` and poured again);
+- ``DIR/cells/{source}__{convention}__{phi}.json`` (+ ``.bridges.csv.gz``,
+  ``.configs.csv``): one cell's bridges and its numbers (`validation.analysis.analyse`
+  on that Phi's configurations). The tables are written first, the JSON last, each to a
+  temporary name and then renamed (atomic on POSIX): a cell whose JSON exists is
+  complete and is never recomputed; its SPEC definition is stored in it and compared on
+  resume (a changed definition is refused, not silently mixed);
+- ``DIR/cells/{source}__{convention}__pooled.json``: the reading's headline numbers,
+  `analyse` on all its Phi together (same protocol);
+- ``DIR/study.csv``, ``DIR/study.md``, ``DIR/study_*.png|pdf`` (`validation.study.table`,
+  `validation.study.figures`), written last; ``study.csv`` marks a finished study.
+
+Work runs in local processes (``workers``; forkserver, as `sim.run_ensemble`) or on a
+Dask cluster (``scheduler``: its workers must see ``DIR``). A job that fails is
+reported with its error (in study.md and the return value); the others go on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import math
+import multiprocessing
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .spec import (
+    MEASURED,
+    POOLED,
+    Cell,
+    DemSource,
+    PackingsSource,
+    RunsSource,
+    SimulatorSource,
+    StudySpec,
+    phi_label,
+)
+
+#: quantities written for every cell (the first nine are the paper's table)
+QUANTITIES = (
+    "p",
+    "tau",
+    "nu_lin",
+    "nu_all",
+    "sigma_eq2",
+    "a",
+    "Z",
+    "fraction_in_bridges",
+    "linear_fraction",
+    "phi",
+    "p_mle",
+    "tau_mle",
+    "sigma2_n4",
+    "no_triplet_fraction",
+    "n_configs",
+    "n_bridges",
+)
+
+OUTPUT_FILES = ("study.csv", "study.md")
+
+
+@dataclasses.dataclass
+class StudyResult:
+    """What `run_study` did: the table, the scores, the files, and the job counts."""
+
+    out: Path
+    table: Any
+    scores: list[Any]
+    computed: list[str]
+    reused: list[str]
+    failures: dict[str, str]
+    files: list[Path]
+    wall_s: float
+
+
+def _log(progress: bool, msg: str) -> None:
+    if progress:
+        print(f"[study] {msg}", file=sys.stderr, flush=True)
+
+
+def _utc() -> str:
+    return datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
+
+
+# ----------------------------------------------------------------------------- paths
+
+
+def run_path(out: Path, source: str, phi: float, seed: int) -> Path:
+    return out / "runs" / f"{source}-phi{phi_label(phi)}-seed{seed}.h5"
+
+
+def pour_dir(out: Path, source: str, seed: int) -> Path:
+    return out / "pours" / f"{source}-seed{seed}"
+
+
+def cell_path(out: Path, cell: Cell) -> Path:
+    return out / "cells" / f"{cell.key}.json"
+
+
+def reading_path(out: Path, source: str, convention: str) -> Path:
+    return out / "cells" / f"{source}__{convention}__{POOLED}.json"
+
+
+def _write_atomic(path: Path, write: Callable[[Path], None]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    def w(p: Path) -> None:
+        with open(p, "w", encoding="utf-8") as fh:
+            json.dump(obj, fh, indent=1, allow_nan=True)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    _write_atomic(path, w)
+
+
+# ----------------------------------------------------------------------------- packings
+
+
+@dataclasses.dataclass(frozen=True)
+class PackingJob:
+    """One chain (``kind = "chain"``) or one pour (``"pour"``) of a source."""
+
+    kind: str
+    source: Any
+    seed: int
+    path: str
+    phi: float | None = None
+
+    @property
+    def label(self) -> str:
+        return Path(self.path).name
+
+
+def packing_jobs(spec: StudySpec, out: Path) -> list[PackingJob]:
+    jobs = []
+    for s in spec.sources:
+        if isinstance(s, SimulatorSource):
+            for phi in s.phis:
+                for seed in s.seeds:
+                    jobs.append(
+                        PackingJob("chain", s, seed, str(run_path(out, s.name, phi, seed)), phi)
+                    )
+        elif isinstance(s, DemSource):
+            for seed in s.seeds:
+                jobs.append(PackingJob("pour", s, seed, str(pour_dir(out, s.name, seed))))
+    return jobs
+
+
+def chain_complete(path: Path, configs: int) -> bool:
+    import sim
+
+    try:
+        return path.exists() and len(sim.load_run(path)) >= configs
+    except (OSError, ValueError):
+        return False
+
+
+def _run_packing(job: PackingJob, progress: bool = False) -> dict[str, Any]:
+    """Make (or resume) one chain or pour; never raises (the error is returned)."""
+    t0 = time.perf_counter()
+    try:
+        if job.kind == "chain":
+            _run_chain_job(job, progress)
+        else:
+            _run_pour_job(job)
+        return {"job": job.label, "ok": True, "error": None, "wall_s": time.perf_counter() - t0}
+    except Exception as exc:  # reported, never hidden
+        return {
+            "job": job.label,
+            "ok": False,
+            "error": f"{type(exc).__name__}: {exc}",
+            "wall_s": time.perf_counter() - t0,
+        }
+
+
+def _run_chain_job(job: PackingJob, progress: bool) -> None:
+    import sim
+
+    s: SimulatorSource = job.source
+    path = Path(job.path)
+    if path.exists():  # the stored run knows its own settings; only extend it
+        sim.run_chain(path, configs=s.configs, resume=True, progress=progress)
+        return
+    kw: dict[str, Any] = {
+        "n": s.n,
+        "configs": s.configs,
+        "seed": job.seed,
+        "params": s.restructure_params(),
+        "every": s.every,
+        "warmup": s.warmup,
+        "max_warmup": s.max_warmup,
+        "lx": s.lx,
+        "ly": s.ly,
+        "progress": progress,
+    }
+    if s.calibration is not None:
+        kw.update(phi=job.phi, calibration=s.calibration)
+    else:
+        kw.update(amplitude=s.amplitude_for(job.phi))
+    sim.run_chain(path, **kw)
+
+
+def _run_pour_job(job: PackingJob) -> None:
+    import sim.dem as dem
+
+    s: DemSource = job.source
+    d = Path(job.path)
+    if (d / "pour.json").exists():
+        return
+    if d.exists():  # interrupted pour: keep it aside, pour again
+        d.rename(d.with_name(f"{d.name}.old-{_utc()}"))
+    d.parent.mkdir(parents=True, exist_ok=True)
+    kw: dict[str, Any] = {}
+    if s.lx is not None:
+        kw["lx"] = s.lx
+    if s.ly is not None:
+        kw["ly"] = s.ly
+    if "lx" not in kw or "ly" not in kw:
+        import sim
+
+        lx, ly = sim.default_cell(s.n)
+        kw.setdefault("lx", lx)
+        kw.setdefault("ly", ly)
+    cfg = dem.PourConfig(n=s.n, friction=s.friction, protocol=s.protocol, seed=job.seed, **kw)
+    dem.pour(cfg, d)
+
+
+# ----------------------------------------------------------------------------- cells
+
+
+@dataclasses.dataclass
+class _Config:
+    """One configuration of a cell before identification."""
+
+    packing: Any
+    phi: float
+    Z: float
+    pairs: Any = None
+    forces: Any = None
+    frame: Any = None
+
+
+def _bulk_z(packing: Any, pairs: np.ndarray) -> float:
+    import sim
+
+    cnt = np.bincount(pairs.ravel(), minlength=packing.n) if pairs.size else np.zeros(packing.n)
+    try:
+        mask = sim.bulk_mask(packing)
+    except ValueError:
+        mask = ~packing.is_base
+    return float(cnt[mask].mean()) if mask.any() else math.nan
+
+
+def _configurations(spec: StudySpec, cell: Cell, out: Path) -> Iterator[_Config]:
+    import sim
+
+    s = spec.source(cell.source)
+    if isinstance(s, SimulatorSource | RunsSource):
+        if isinstance(s, SimulatorSource):
+            phi = next(p for p in s.phis if phi_label(p) == cell.phi)
+            files = [run_path(out, s.name, phi, seed) for seed in s.seeds]
+        else:
+            files = [
+                Path(f) for f, t in zip(s.files, s.targets, strict=True) if phi_label(t) == cell.phi
+            ]
+        for f in files:
+            run = sim.load_run(f)
+            for k in range(len(run)):
+                yield _Config(run[k], float(run.phi[k]), float(run.Z[k]))
+    elif isinstance(s, DemSource):
+        import sim.dem as dem
+
+        for seed in s.seeds:
+            pk, pairs, forces = dem.read_pour(pour_dir(out, s.name, seed))
+            yield _Config(pk, float(sim.volume_fraction(pk)), _bulk_z(pk, pairs), pairs, forces)
+    elif isinstance(s, PackingsSource):
+        for files in s.packings:
+            frame = sim.read_frame(files.particles)
+            pairs, forces = sim.io.read_contact_list(
+                files.contacts,
+                ids=frame.ids,
+                force_column=s.force_column,
+                forces=True if s.force_column is not None else None,
+            )
+            yield _Config(None, math.nan, math.nan, pairs, forces, frame)
+    else:  # pragma: no cover - parse_spec admits no other kind
+        raise TypeError(f"unknown source {s!r}")
+
+
+def _identify(spec: StudySpec, cell: Cell, cfg: _Config, k: int) -> tuple[Any, Any, int]:
+    """(packing with triplets, BridgeCatalogue, spheres without a triplet) under the
+    cell's convention."""
+    import sim
+
+    conv = spec.convention(cell.convention)
+    src = spec.source(cell.source)
+    if conv.triplets == "history":
+        pk = cfg.packing
+        n_no = int(pk.n_unstable)
+    else:
+        kw: dict[str, Any] = {
+            "contact_tol": conv.contact_tol,
+            "rule": conv.rule,
+            "max_rise": conv.max_rise,
+        }
+        if conv.rule == "random":
+            kw["seed"] = conv.rule_seed + k
+        if conv.rule == "force":
+            if cfg.forces is None:
+                raise ValueError(
+                    f"source {src.name!r}: rule 'force' needs contact forces; the contact "
+                    "file has no force column (name it with force_column)"
+                )
+            kw["contact_forces"] = cfg.forces
+        if cfg.frame is not None:  # packing files: the path of `bridgestat analyze`
+            if isinstance(src, PackingsSource):
+                kw["contact_tol"] = src.contact_tol
+                if src.base_types is not None:
+                    kw["base_types"] = list(src.base_types)
+            if "contact_forces" not in kw and cfg.forces is not None:
+                kw["contact_forces"] = cfg.forces
+            kw.setdefault("seed", 0)
+            pk, rep = sim.to_packing(cfg.frame, contact_pairs=cfg.pairs, infer=True, **kw)
+            cfg.packing = pk
+            cfg.phi = float(sim.volume_fraction(pk))
+            cfg.Z = _bulk_z(pk, cfg.pairs)
+        else:
+            if cfg.pairs is not None:
+                kw["contact_pairs"] = cfg.pairs
+                base = cfg.packing.is_base
+                if base.any():  # DEM: the flat floor under the rough base
+                    bottom = cfg.packing.points[:, 2] - 0.5 * cfg.packing.diameters
+                    kw["floor_z"] = float(bottom[base].min())
+            pk, rep = sim.infer_supports(cfg.packing, **kw)
+        n_no = int(rep.n_no_triplet)
+    cat = sim.find_bridges(
+        pk,
+        axis_rule=conv.axis_rule,
+        max_edge=conv.max_edge,
+        normal_weight=conv.normal_weight,
+        end_to_end_rule=conv.end_to_end,
+    )
+    return pk, cat, n_no
+
+
+def _cell_tables(spec: StudySpec, cell: Cell, out: Path) -> tuple[Any, Any]:
+    """Bridges and configurations of one cell (the `analyse` input tables)."""
+    import pandas as pd
+
+    tabs, rows = [], []
+    for k, cfg in enumerate(_configurations(spec, cell, out)):
+        pk, cat, n_no = _identify(spec, cell, cfg, k)
+        s = cat.summary()
+        rows.append(
+            {
+                "config": k,
+                "phi": cfg.phi,
+                "Z": cfg.Z,
+                "fraction_in_bridges": s["fraction_in_bridges"],
+                "n_mobile": s["n_mobile"],
+                "n_no_triplet": n_no,
+                "n_bridges": s["n_bridges"],
+                "linear_fraction": s["linear_fraction"],
+            }
+        )
+        t = cat.table.copy()
+        t.insert(0, "config", k)
+        tabs.append(t)
+    if not rows:
+        raise ValueError(f"cell {cell.key}: no configurations")
+    configs = pd.DataFrame(rows)
+    if cell.phi == MEASURED:  # no target: label by the measured mean Phi, to 0.01
+        target = float(np.round(np.nanmean(configs["phi"]), 2))
+    else:
+        target = float(cell.phi)
+    configs.insert(1, "phi_target", target)
+    bridges = pd.concat(tabs, ignore_index=True)
+    bridges.insert(1, "phi_target", target)
+    return bridges, configs
+
+
+def _estimate_rows(est: dict[str, Any], configs: Any, n_bridges: int) -> list[dict[str, Any]]:
+    rows = []
+    for q in QUANTITIES:
+        if q == "no_triplet_fraction":
+            f = configs["n_no_triplet"].to_numpy(float) / configs["n_mobile"].to_numpy(float)
+            se = float(f.std(ddof=1) / math.sqrt(f.size)) if f.size > 1 else math.nan
+            rows.append({"quantity": q, "value": float(f.mean()), "stderr": se})
+        elif q == "n_configs":
+            rows.append({"quantity": q, "value": float(len(configs)), "stderr": math.nan})
+        elif q == "n_bridges":
+            rows.append({"quantity": q, "value": float(n_bridges), "stderr": math.nan})
+        else:
+            e = est.get(q)
+            v = math.nan if e is None else float(e.value)
+            se = math.nan if e is None else float(e.stderr)
+            rows.append(
+                {"quantity": q, "value": v, "stderr": se, "poor_fit": bool(e and e.poor_fit)}
+            )
+    return rows
+
+
+def run_cell(spec: StudySpec, cell: Cell, out: str | os.PathLike[str]) -> dict[str, Any]:
+    """Identify the bridges of every configuration of one cell, analyse them, and store
+    the tables and numbers (module docstring). Returns the stored record."""
+    from validation.analysis import analyse
+
+    out = Path(out)
+    t0 = time.perf_counter()
+    bridges, configs = _cell_tables(spec, cell, out)
+    if len(bridges) == 0:
+        raise ValueError(f"cell {cell.key}: no bridges in any configuration")
+    an = analyse(bridges, configs, spec.analysis_options(cell.convention))
+    phi_t = float(configs["phi_target"].iloc[0])
+    est = an.per_phi[min(an.per_phi, key=lambda x: abs(x - phi_t))]
+    base = cell_path(out, cell)
+    _write_atomic(
+        base.with_suffix(".bridges.csv.gz"),
+        lambda p: bridges.to_csv(p, index=False, compression="gzip"),
+    )
+    _write_atomic(base.with_suffix(".configs.csv"), lambda p: configs.to_csv(p, index=False))
+    rec = {
+        "cell": dataclasses.asdict(cell),
+        "fingerprint": spec.fingerprint(cell),
+        "definition": spec.definition(cell),
+        "rows": _estimate_rows(est, configs, len(bridges)),
+        "failures": an.counts.get("failures", []),
+        "wall_s": time.perf_counter() - t0,
+        "written": _utc(),
+    }
+    _write_json(base, rec)
+    return rec
+
+
+def _reading_fingerprint(spec: StudySpec, source: str, convention: str) -> str:
+    cells = [c for c in spec.cells() if c.source == source and c.convention == convention]
+    return "+".join(spec.fingerprint(c) for c in cells)
+
+
+def run_reading(
+    spec: StudySpec, source: str, convention: str, out: str | os.PathLike[str]
+) -> dict[str, Any]:
+    """The reading's headline numbers: `analyse` on all its cells' tables together
+    (p, nu, linear fraction at the Phi nearest the reference 0.58; tau pooled; sigma_eq2
+    and a from the common `Thvar` fit; Z pooled; the largest per-Phi bridge fraction)."""
+    import pandas as pd
+
+    from validation.analysis import analyse
+
+    out = Path(out)
+    t0 = time.perf_counter()
+    cells = [c for c in spec.cells() if c.source == source and c.convention == convention]
+    bt, ct = [], []
+    for i, c in enumerate(cells):
+        base = cell_path(out, c)
+        b = pd.read_csv(base.with_suffix(".bridges.csv.gz"))
+        g = pd.read_csv(base.with_suffix(".configs.csv"))
+        b["config"] += i * 1_000_000  # labels unique over cells
+        g["config"] += i * 1_000_000
+        bt.append(b)
+        ct.append(g)
+    bridges = pd.concat(bt, ignore_index=True)
+    configs = pd.concat(ct, ignore_index=True)
+    an = analyse(bridges, configs, spec.analysis_options(convention))
+    rec = {
+        "reading": {"source": source, "convention": convention},
+        "fingerprint": _reading_fingerprint(spec, source, convention),
+        "rows": _estimate_rows(an.estimates, configs, len(bridges)),
+        "failures": an.counts.get("failures", []),
+        "reference_phi": an.reference_phi,
+        "wall_s": time.perf_counter() - t0,
+        "written": _utc(),
+    }
+    _write_json(reading_path(out, source, convention), rec)
+    return rec
+
+
+def _guarded(fn: Callable[..., Any], *args: Any) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    try:
+        fn(*args)
+        return {"ok": True, "error": None, "wall_s": time.perf_counter() - t0}
+    except Exception as exc:  # reported, never hidden
+        return {
+            "ok": False,
+            "error": f"{type(exc).__name__}: {exc}",
+            "wall_s": time.perf_counter() - t0,
+        }
+
+
+def _cell_job(args: tuple[StudySpec, Cell, str]) -> dict[str, Any]:
+    return _guarded(run_cell, *args)
+
+
+def _reading_job(args: tuple[StudySpec, str, str, str]) -> dict[str, Any]:
+    return _guarded(run_reading, *args)
+
+
+def _pack_job(args: tuple[PackingJob, bool]) -> dict[str, Any]:
+    return _run_packing(*args)
+
+
+# ----------------------------------------------------------------------------- execution
+
+
+def execute(
+    fn: Callable[[Any], dict[str, Any]],
+    jobs: Sequence[Any],
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    desc: str = "jobs",
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Run ``fn(job)`` for every job (in order of `jobs`): serially, in `workers` local
+    processes (forkserver, as `sim.run_ensemble`), or on the Dask cluster at
+    `scheduler`. `fn` must not raise (it returns its error)."""
+    from tqdm.auto import tqdm
+
+    if not jobs:
+        return []
+    if scheduler is not None:
+        try:
+            from dask.distributed import Client, as_completed
+        except ImportError:  # pragma: no cover - depends on the environment
+            raise ImportError(
+                "--scheduler given but dask.distributed is not installed: "
+                "pip install 'bridgestat[distributed]'"
+            ) from None
+        with Client(scheduler) as client:
+            futs = client.map(fn, list(jobs), pure=False)
+            index = {f.key: i for i, f in enumerate(futs)}
+            res: list[Any] = [None] * len(futs)
+            for fut in tqdm(as_completed(futs), total=len(futs), disable=not progress, desc=desc):
+                res[index[fut.key]] = fut.result()
+            return res
+    if workers <= 1 or len(jobs) == 1:
+        return [fn(j) for j in tqdm(jobs, disable=not progress, desc=desc)]
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["sim", "validation.study.run"])
+    res = [None] * len(jobs)
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as ex:
+        futs = {ex.submit(fn, j): i for i, j in enumerate(jobs)}
+        for fut in tqdm(as_completed(futs), total=len(futs), disable=not progress, desc=desc):
+            res[futs[fut]] = fut.result()
+    return res
+
+
+# ----------------------------------------------------------------------------- the study
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def existing_outputs(out: Path) -> list[Path]:
+    from .figures import figure_files
+
+    names = [out / n for n in OUTPUT_FILES] + figure_files(out)
+    return [p for p in names if p.exists()]
+
+
+def run_study(
+    spec: StudySpec,
+    out: str | os.PathLike[str],
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    force: bool = False,
+    progress: bool = True,
+    make_figures: bool = True,
+) -> StudyResult:
+    """Run every cell of `spec` into `out` and write the table, report and figures.
+
+    **Arguments:**
+
+    - `spec`: a validated `StudySpec` (`load_spec`).
+    - `out`: the study folder (module docstring). A finished study there (``study.csv``)
+      is refused (`FileExistsError`) unless `resume` (reuse every complete cell, make
+      the missing ones, write the outputs again) or `force` (move the previous cells and
+      outputs aside to ``DIR/old-<UTC time>/`` and recompute every cell; chains and pours
+      are kept and reused). An unfinished study is continued.
+    - `workers`: local processes; `scheduler`: a Dask scheduler address instead.
+    - `progress`: tqdm bars and one line per stage (stderr).
+    """
+    from . import figures as _figures
+    from . import table as _table
+
+    if resume and force:
+        raise ValueError("resume and force exclude each other")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    out = Path(out)
+    t0 = time.perf_counter()
+    finished = (out / "study.csv").exists()
+    if finished and not (resume or force):
+        raise FileExistsError(
+            f"{out} holds a finished study (study.csv): pass --resume to reuse its cells and "
+            "write the outputs again, --force to recompute the cells (the old ones are moved "
+            "aside), or choose another --out"
+        )
+    if force and (out / "cells").exists():
+        aside = out / f"old-{_utc()}"
+        aside.mkdir(parents=True)
+        for p in [out / "cells", out / "spec.toml", *existing_outputs(out)]:
+            if p.exists():
+                shutil.move(str(p), str(aside / p.name))
+        _log(progress, f"previous cells and outputs moved to {aside}")
+    elif (out / "cells").exists() and not finished:
+        _log(progress, f"{out}: unfinished study found; continuing it")
+    cells = spec.cells()
+    # a complete cell of another definition is refused before any work
+    changed = []
+    for c in cells:
+        rec = _read_json(cell_path(out, c))
+        if rec is not None and rec.get("fingerprint") != spec.fingerprint(c):
+            changed.append(c.key)
+    if changed:
+        raise ValueError(
+            f"{out}: cell(s) {', '.join(changed[:5])} were computed with another definition "
+            "of their source or convention; use a new --out, or --force to recompute"
+        )
+    (out / "cells").mkdir(parents=True, exist_ok=True)
+    (out / "runs").mkdir(exist_ok=True)
+    if spec.path is not None and not (out / "spec.toml").exists():
+        shutil.copyfile(spec.path, out / "spec.toml")
+    failures: dict[str, str] = {}
+    computed: list[str] = []
+    reused: list[str] = []
+
+    # 1. packings: chains and pours (resumed when their files exist)
+    todo_cells = [c for c in cells if not cell_path(out, c).exists()]
+    need = {c.source for c in todo_cells}
+    pjobs = [j for j in packing_jobs(spec, out) if j.source.name in need]
+    pjobs = [
+        j
+        for j in pjobs
+        if not (j.kind == "chain" and chain_complete(Path(j.path), j.source.configs))
+        and not (j.kind == "pour" and (Path(j.path) / "pour.json").exists())
+    ]
+    if pjobs:
+        _log(progress, f"{len(pjobs)} chain(s)/pour(s) to run or resume")
+        inner = progress and workers == 1 and scheduler is None
+        res = execute(
+            _pack_job,
+            [(j, inner) for j in pjobs],
+            workers=workers,
+            scheduler=scheduler,
+            desc="packings",
+            progress=progress,
+        )
+        bad_sources = set()
+        for j, r in zip(pjobs, res, strict=True):
+            if not r["ok"]:
+                failures[j.label] = r["error"]
+                bad_sources.add(j.source.name)
+        for c in list(todo_cells):
+            if c.source in bad_sources:
+                failures[c.key] = "its packings failed (see above)"
+                todo_cells.remove(c)
+
+    # 2. cells
+    reused += [c.key for c in cells if cell_path(out, c).exists()]
+    if todo_cells:
+        _log(progress, f"{len(todo_cells)} cell(s) to analyse, {len(reused)} complete")
+        res = execute(
+            _cell_job,
+            [(spec, c, str(out)) for c in todo_cells],
+            workers=workers,
+            scheduler=scheduler,
+            desc="cells",
+            progress=progress,
+        )
+        for c, r in zip(todo_cells, res, strict=True):
+            if r["ok"]:
+                computed.append(c.key)
+            else:
+                failures[c.key] = r["error"]
+
+    # 3. readings: every Phi of a (source, convention) together
+    rjobs = []
+    for s, c in spec.readings():
+        cs = [x for x in cells if x.source == s and x.convention == c]
+        if not all(cell_path(out, x).exists() for x in cs):
+            continue
+        rec = _read_json(reading_path(out, s, c))
+        if rec is not None and rec.get("fingerprint") == _reading_fingerprint(spec, s, c):
+            reused.append(f"{s}__{c}__{POOLED}")
+            continue
+        rjobs.append((s, c))
+    if rjobs:
+        res = execute(
+            _reading_job,
+            [(spec, s, c, str(out)) for s, c in rjobs],
+            workers=workers,
+            scheduler=scheduler,
+            desc="readings",
+            progress=progress,
+        )
+        for (s, c), r in zip(rjobs, res, strict=True):
+            key = f"{s}__{c}__{POOLED}"
+            if r["ok"]:
+                computed.append(key)
+            else:
+                failures[key] = r["error"]
+
+    # 4. table, score, report, figures
+    table = _table.collect(spec, out)
+    scores = _table.scores(table, spec)
+    files = [out / "study.csv"]
+    _write_atomic(out / "study.csv", lambda p: _table.write_csv(table, p))
+    if make_figures and len(table):
+        files += _figures.make_figures(spec, table, out)
+    md = _table.markdown(spec, table, scores, failures=failures, out=out)
+    _write_atomic(out / "study.md", lambda p: p.write_text(md, encoding="utf-8"))
+    files.append(out / "study.md")
+    wall = time.perf_counter() - t0
+    _log(progress, f"done in {wall:.1f} s: {out / 'study.md'}")
+    return StudyResult(out, table, scores, computed, reused, failures, files, wall)
