@@ -449,15 +449,21 @@ def run_cell(spec: StudySpec, cell: Cell, out: str | os.PathLike[str]) -> dict[s
         "rows": _estimate_rows(est, configs, len(bridges)),
         "failures": an.counts.get("failures", []),
         "wall_s": time.perf_counter() - t0,
-        "written": _utc(),
+        "written": datetime.datetime.now(datetime.UTC).isoformat(timespec="microseconds"),
     }
     _write_json(base, rec)
     return rec
 
 
-def _reading_fingerprint(spec: StudySpec, source: str, convention: str) -> str:
+def _reading_fingerprint(spec: StudySpec, source: str, convention: str, out: Path) -> str:
+    """The definitions of the reading's cells and when each was written: a recomputed
+    cell makes its reading stale."""
     cells = [c for c in spec.cells() if c.source == source and c.convention == convention]
-    return "+".join(spec.fingerprint(c) for c in cells)
+    parts = []
+    for c in cells:
+        rec = _read_json(cell_path(out, c)) or {}
+        parts.append(f"{spec.fingerprint(c)}@{rec.get('written', '?')}")
+    return "+".join(parts)
 
 
 def run_reading(
@@ -487,7 +493,7 @@ def run_reading(
     an = analyse(bridges, configs, spec.analysis_options(convention))
     rec = {
         "reading": {"source": source, "convention": convention},
-        "fingerprint": _reading_fingerprint(spec, source, convention),
+        "fingerprint": _reading_fingerprint(spec, source, convention, out),
         "rows": _estimate_rows(an.estimates, configs, len(bridges)),
         "failures": an.counts.get("failures", []),
         "reference_phi": an.reference_phi,
@@ -713,7 +719,7 @@ def run_study(
         if not all(cell_path(out, x).exists() for x in cs):
             continue
         rec = _read_json(reading_path(out, s, c))
-        if rec is not None and rec.get("fingerprint") == _reading_fingerprint(spec, s, c):
+        if rec is not None and rec.get("fingerprint") == _reading_fingerprint(spec, s, c, out):
             reused.append(f"{s}__{c}__{POOLED}")
             continue
         rjobs.append((s, c))

@@ -1,0 +1,262 @@
+"""`bridgestat study`: SPEC validation before any work, the joint score, a tiny study end to
+end (two simulator readings x two conventions x one Phi) and its resume.
+
+No statistical test here: the tiny study (N = 150, 2 configurations) checks the
+plumbing (files, columns, quantities, what is recomputed), not the numbers; the score
+is checked on hand-made values with exact answers.
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from validation.cli import main
+from validation.study import COLUMNS, SpecError, joint_score, load_spec, parse_spec
+from validation.study import spec as spec_mod
+
+TINY = """
+[study]
+name = "tiny"
+phi = [0.58]
+n_boot = 4
+[study.analysis]
+theta_min_count = 3
+lsq_min_count = 2
+nu_min_count = 2
+
+[[source]]
+name = "sim-a"
+kind = "simulator"
+n = 150
+configs = 2
+every = 1
+warmup = 1
+amplitude = { "0.58" = 0.10 }
+
+[[source]]
+name = "sim-b"
+kind = "simulator"
+n = 150
+configs = 2
+every = 1
+warmup = 1
+amplitude = 0.10
+[source.params]
+mc_sweeps = 50
+
+[[convention]]
+name = "history"
+
+[[convention]]
+name = "lowest"
+triplets = "infer"
+rule = "lowest"
+"""
+
+PAPER_KEYS = (
+    "p",
+    "tau",
+    "nu_lin",
+    "nu_all",
+    "sigma_eq2",
+    "a",
+    "Z",
+    "fraction_in_bridges",
+    "linear_fraction",
+)
+
+
+def _write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def _base() -> dict:
+    import tomllib
+
+    return tomllib.loads(TINY)
+
+
+@pytest.mark.parametrize(
+    ("edit", "path", "allowed"),
+    [
+        (lambda d: d["study"].update(bootstrap=3), "bootstrap", "n_boot"),
+        (lambda d: d["source"][0].update(confgs=3), "source[0].confgs", "configs"),
+        (
+            lambda d: d["source"][1]["params"].update(mc_sweep=3),
+            "source[1].params.mc_sweep",
+            "mc_sweeps",
+        ),
+        (lambda d: d["convention"][1].update(axis="x"), "convention[1].axis", "axis_rule"),
+        (
+            lambda d: d["convention"][1].update(analysis={"theta_min": 3}),
+            "convention[1].analysis.theta_min",
+            "theta_min_count",
+        ),
+        (lambda d: d["study"].update(tolerance={"q": 0.1}), "study.tolerance.q", "sigma_eq2"),
+    ],
+)
+def test_unknown_key_is_named_with_allowed_keys(edit, path, allowed):
+    d = _base()
+    edit(d)
+    with pytest.raises(SpecError) as ei:
+        parse_spec(d)
+    msg = str(ei.value)
+    assert path in msg and "unknown key" in msg and allowed in msg
+
+
+@pytest.mark.parametrize(
+    ("edit", "path", "needle"),
+    [
+        (lambda d: d["convention"][1].update(rule="lowestt"), "convention[1].rule", "lowest"),
+        (
+            lambda d: d["convention"][1].update(axis_rule="voronoi"),
+            "convention[1].axis_rule",
+            "all_triplets",
+        ),
+        (
+            lambda d: d["convention"][1].update(end_to_end="min"),
+            "convention[1].end_to_end",
+            "graph",
+        ),
+        (lambda d: d["source"][0].update(kind="md"), "source[0].kind", "simulator"),
+        (lambda d: d["source"][0].update(n=-5), "source[0].n", "integer"),
+        (lambda d: d["source"][0].update(amplitude={"0.56": 0.2}), "source[0].amplitude", "0.56"),
+        (
+            lambda d: d["source"][1]["params"].update(stability="wobbly"),
+            "source[1].params",
+            "stability",
+        ),
+        (lambda d: d["convention"][0].update(max_rise=0.5), "convention[0].max_rise", "infer"),
+        (lambda d: d["source"][1].update(name="sim-a"), "source", "duplicate"),
+        (lambda d: d["source"][1].update(name="a b"), "source[1].name", "letters"),
+    ],
+)
+def test_bad_value_is_named(edit, path, needle):
+    d = _base()
+    edit(d)
+    with pytest.raises(SpecError) as ei:
+        parse_spec(d)
+    assert str(ei.value).startswith(path) and needle in str(ei.value)
+
+
+def test_rule_names_come_from_the_installed_triplet_rules():
+    from sim.bridges.triplets import TRIPLET_RULES
+
+    d = _base()
+    d["convention"][1]["rule"] = "nope"
+    with pytest.raises(SpecError) as ei:
+        parse_spec(d)
+    assert all(r in str(ei.value) for r in TRIPLET_RULES)
+    for r in TRIPLET_RULES:  # every installed rule is accepted
+        d["convention"][1]["rule"] = r
+        assert parse_spec(d).convention("lowest").rule == r
+
+
+def test_dem_source_without_lammps_refused_before_running(tmp_path, monkeypatch):
+    monkeypatch.setattr(spec_mod, "dem_available", lambda: "LAMMPS not found (test)")
+    text = TINY + textwrap.dedent(
+        """
+        [[source]]
+        name = "dem-rain"
+        kind = "dem"
+        protocol = "rain"
+        friction = 0.5
+        n = 300
+        """
+    )
+    spec = _write(tmp_path, text)
+    out = tmp_path / "out"
+    assert main(["study", str(spec), "--out", str(out), "--no-progress"]) == 2
+    assert not out.exists()  # nothing ran, nothing was created
+    with pytest.raises(SpecError, match=r"source\[2\].*needs LAMMPS.*LAMMPS not found"):
+        load_spec(spec)
+
+
+def test_not_applicable_cells_are_listed():
+    d = _base()
+    spec = parse_spec(d)
+    dem = spec_mod.DemSource("dem", "rain", 0.5, 100, (1,))
+    history = spec.convention("history")
+    assert history.applies_to(dem) is not None
+    assert spec_mod.Convention("f", triplets="infer", rule="force").applies_to(spec.sources[0])
+    assert len(spec.cells()) == 4 and not spec.not_applicable()
+
+
+def test_joint_score_exact_residuals():
+    from validation.study import PAPER_TABLE
+
+    paper = {t.key: (t.value, 0.0) for t in PAPER_TABLE}
+    s = joint_score("s", "c", paper)
+    assert s.chi2 == 0 and not s.missing and s.n_scored == len(PAPER_TABLE)
+    vals = dict(paper)
+    vals["p"] = (0.37 * 1.2, 0.0)  # 2 tolerances of 10 % above
+    vals["Z"] = (4.6 - 0.2, 0.0)  # quoted error 0.1: -2
+    vals["tau"] = (2.0 + 0.4, math.sqrt(0.2**2 * 3))  # sigma = sqrt(0.12 + 0.04) = 0.4: +1
+    vals["fraction_in_bridges"] = (0.5, 0.01)  # below the one-sided bound: 0
+    vals["a"] = (math.nan, math.nan)
+    s = joint_score("s", "c", vals)
+    r = dict(s.residuals)
+    assert r["p"] == pytest.approx(2.0)
+    assert r["Z"] == pytest.approx(-2.0)
+    assert r["tau"] == pytest.approx(1.0)
+    assert r["fraction_in_bridges"] == 0.0
+    assert s.missing == ("a",)
+    assert s.chi2 == pytest.approx(4 + 4 + 1)
+    s2 = joint_score("s", "c", vals, {"p": 0.2})
+    assert dict(s2.residuals)["p"] == pytest.approx(1.0)
+
+
+def test_tiny_study_end_to_end_and_resume(tmp_path):
+    spec = _write(tmp_path, TINY)
+    out = tmp_path / "study"
+    argv = ["study", str(spec), "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    table = pd.read_csv(out / "study.csv", dtype={"phi": str})
+    assert tuple(table.columns) == COLUMNS
+    assert set(table["phi"]) == {"0.58", "pooled"}
+    for (s, c, phi), g in table.groupby(["source", "convention", "phi"]):
+        assert set(PAPER_KEYS) <= set(g["quantity"]), (s, c, phi)
+    readings = set(zip(table["source"], table["convention"], strict=True))
+    assert readings == {(s, c) for s in ("sim-a", "sim-b") for c in ("history", "lowest")}
+    # measured, not placeholders: Z and the fraction in bridges are finite everywhere
+    for q in ("Z", "fraction_in_bridges", "p"):
+        assert table.loc[table["quantity"] == q, "value"].notna().all(), q
+    md = (out / "study.md").read_text()
+    assert "Best-matching reading:" in md and "| sim-b / lowest |" in md
+    for stem in ("study_quantities", "study_vs_mc_sweeps"):
+        for ext in ("png", "pdf"):
+            assert (out / f"{stem}.{ext}").stat().st_size > 0
+    assert (out / "runs" / "sim-a-phi0.58-seed1.h5").exists()
+    cells = sorted((out / "cells").glob("*.json"))
+    assert len(cells) == 8  # 4 cells + 4 readings
+    stamp = {p.name: p.stat().st_mtime_ns for p in cells}
+
+    # a finished study is refused without --resume / --force; nothing is touched
+    assert main(argv) == 2
+    assert {p.name: p.stat().st_mtime_ns for p in cells} == stamp
+
+    # --resume: every cell complete, none recomputed
+    from validation.study import run_study
+
+    res = run_study(load_spec(spec), out, resume=True, progress=False)
+    assert res.computed == [] and len(res.reused) == 8 and not res.failures
+    assert {p.name: p.stat().st_mtime_ns for p in cells} == stamp
+
+    # an interrupted study (one cell lost): only that cell and its reading are redone
+    (out / "cells" / "sim-b__lowest__0.58.json").unlink()
+    res = run_study(load_spec(spec), out, resume=True, progress=False)
+    assert sorted(res.computed) == ["sim-b__lowest__0.58", "sim-b__lowest__pooled"]
+    for p in cells:
+        if not p.name.startswith("sim-b__lowest"):
+            assert p.stat().st_mtime_ns == stamp[p.name], p.name
+
+    # a changed definition of a complete cell is refused, not mixed in
+    changed = _write(tmp_path, TINY.replace("mc_sweeps = 50", "mc_sweeps = 60"), "changed.toml")
+    assert main(["study", str(changed), "--out", str(out), "--resume", "--no-progress"]) == 2
