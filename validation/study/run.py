@@ -10,13 +10,16 @@ Layout of the output folder ``DIR``:
   (`sim.dem.pour`; a pour folder without ``pour.json`` is an interrupted pour: it is
   moved aside to ``.old-<UTC time>`` and poured again);
 - ``DIR/cells/{source}__{convention}__{phi}.json`` (+ ``.bridges.csv.gz``,
-  ``.configs.csv``): one cell's bridges and its numbers (`validation.analysis.analyse`
-  on that Phi's configurations). The tables are written first, the JSON last, each to a
-  temporary name and then renamed (atomic on POSIX): a cell whose JSON exists is
-  complete and is never recomputed; its SPEC definition is stored in it and compared on
-  resume (a changed definition is refused, not silently mixed);
-- ``DIR/cells/{source}__{convention}__pooled.json``: the reading's headline numbers,
-  `analyse` on all its Phi together (same protocol);
+  ``.configs.csv``): one cell's bridges, identified in every configuration under the
+  convention (`sim.infer_supports` + `sim.find_bridges`, or the recorded history). The
+  tables are written first, the JSON last, each to a temporary name and then renamed
+  (atomic on POSIX): a cell whose JSON exists is complete and is never recomputed; its
+  SPEC definition is stored in it and compared on resume (a changed definition is
+  refused, not silently mixed);
+- ``DIR/cells/{source}__{convention}__pooled.json``: the reading's numbers,
+  `validation.analysis.analyse` on all its cells' tables together: the per-Phi
+  estimates of each cell and the headline (pooled) ones. It is redone only when one of
+  its cells was (re)computed after it;
 - ``DIR/study.csv``, ``DIR/study.md``, ``DIR/study_*.png|pdf`` (`validation.study.table`,
   `validation.study.figures`), written last; ``study.csv`` marks a finished study.
 
@@ -424,30 +427,32 @@ def _estimate_rows(est: dict[str, Any], configs: Any, n_bridges: int) -> list[di
 
 
 def run_cell(spec: StudySpec, cell: Cell, out: str | os.PathLike[str]) -> dict[str, Any]:
-    """Identify the bridges of every configuration of one cell, analyse them, and store
-    the tables and numbers (module docstring). Returns the stored record."""
-    from validation.analysis import analyse
-
+    """Identify the bridges of every configuration of one cell under its convention and
+    store the bridge and configuration tables (module docstring), with a record of the
+    identification (configurations, bridges, spheres without a triplet). Returns it."""
     out = Path(out)
     t0 = time.perf_counter()
     bridges, configs = _cell_tables(spec, cell, out)
     if len(bridges) == 0:
         raise ValueError(f"cell {cell.key}: no bridges in any configuration")
-    an = analyse(bridges, configs, spec.analysis_options(cell.convention))
-    phi_t = float(configs["phi_target"].iloc[0])
-    est = an.per_phi[min(an.per_phi, key=lambda x: abs(x - phi_t))]
     base = cell_path(out, cell)
     _write_atomic(
         base.with_suffix(".bridges.csv.gz"),
         lambda p: bridges.to_csv(p, index=False, compression="gzip"),
     )
     _write_atomic(base.with_suffix(".configs.csv"), lambda p: configs.to_csv(p, index=False))
+    no = configs["n_no_triplet"].to_numpy(float) / configs["n_mobile"].to_numpy(float)
     rec = {
         "cell": dataclasses.asdict(cell),
         "fingerprint": spec.fingerprint(cell),
         "definition": spec.definition(cell),
-        "rows": _estimate_rows(est, configs, len(bridges)),
-        "failures": an.counts.get("failures", []),
+        "identification": {
+            "n_configs": len(configs),
+            "n_bridges": len(bridges),
+            "phi_mean": float(np.nanmean(configs["phi"])),
+            "fraction_in_bridges_mean": float(np.mean(configs["fraction_in_bridges"])),
+            "no_triplet_fraction_mean": float(no.mean()),
+        },
         "wall_s": time.perf_counter() - t0,
         "written": datetime.datetime.now(datetime.UTC).isoformat(timespec="microseconds"),
     }
@@ -469,9 +474,14 @@ def _reading_fingerprint(spec: StudySpec, source: str, convention: str, out: Pat
 def run_reading(
     spec: StudySpec, source: str, convention: str, out: str | os.PathLike[str]
 ) -> dict[str, Any]:
-    """The reading's headline numbers: `analyse` on all its cells' tables together
-    (p, nu, linear fraction at the Phi nearest the reference 0.58; tau pooled; sigma_eq2
-    and a from the common `Thvar` fit; Z pooled; the largest per-Phi bridge fraction)."""
+    """The numbers of one reading: `validation.analysis.analyse` on the tables of all its
+    cells together (bootstrap over configurations, stratified by Phi). Each cell's rows
+    are ``analyse``'s per-Phi estimates of that Phi; the ``pooled`` rows its headline
+    numbers (p, nu, linear fraction at the Phi nearest the reference 0.58; tau pooled;
+    sigma_eq2 and a from the common `Thvar` fit; Z pooled; the largest per-Phi bridge
+    fraction). One analysis per reading, not one per cell plus one pooled: the
+    per-Phi estimators see the same data either way, and the bootstrap of the Thvar
+    fits dominates the cost."""
     import pandas as pd
 
     from validation.analysis import analyse
@@ -486,17 +496,27 @@ def run_reading(
         g = pd.read_csv(base.with_suffix(".configs.csv"))
         b["config"] += i * 1_000_000  # labels unique over cells
         g["config"] += i * 1_000_000
+        g["cell"] = c.phi
         bt.append(b)
         ct.append(g)
     bridges = pd.concat(bt, ignore_index=True)
     configs = pd.concat(ct, ignore_index=True)
-    an = analyse(bridges, configs, spec.analysis_options(convention))
+    an = analyse(bridges, configs.drop(columns="cell"), spec.analysis_options(convention))
+    per_cell = {}
+    for c in cells:
+        g = configs[configs["cell"] == c.phi]
+        phi_t = float(g["phi_target"].iloc[0])
+        est = an.per_phi[min(an.per_phi, key=lambda x, t=phi_t: abs(x - t))]
+        nb = int(np.isin(bridges["config"], g["config"]).sum())
+        per_cell[c.phi] = _estimate_rows(est, g, nb)
     rec = {
         "reading": {"source": source, "convention": convention},
         "fingerprint": _reading_fingerprint(spec, source, convention, out),
-        "rows": _estimate_rows(an.estimates, configs, len(bridges)),
+        "cells": per_cell,
+        "pooled": _estimate_rows(an.estimates, configs, len(bridges)),
         "failures": an.counts.get("failures", []),
         "reference_phi": an.reference_phi,
+        "options": an.options.to_dict(),
         "wall_s": time.perf_counter() - t0,
         "written": _utc(),
     }
@@ -697,7 +717,7 @@ def run_study(
     # 2. cells
     reused += [c.key for c in cells if cell_path(out, c).exists()]
     if todo_cells:
-        _log(progress, f"{len(todo_cells)} cell(s) to analyse, {len(reused)} complete")
+        _log(progress, f"{len(todo_cells)} cell(s) to identify, {len(reused)} complete")
         res = execute(
             _cell_job,
             [(spec, c, str(out)) for c in todo_cells],

@@ -42,18 +42,17 @@ def collect(spec: StudySpec, out: Path) -> Any:
     """Every stored cell and reading of `spec` in `out` as one long table (SPEC order)."""
     import pandas as pd
 
-    from .run import cell_path, reading_path
+    from .run import reading_path
 
     rows = []
     for s, c in spec.readings():
-        cells = [x for x in spec.cells() if x.source == s and x.convention == c]
-        paths = [(x.phi, cell_path(out, x)) for x in cells]
-        paths.append((POOLED, reading_path(out, s, c)))
-        for phi, p in paths:
-            if not p.exists():
-                continue
-            rec = json.loads(p.read_text(encoding="utf-8"))
-            for r in rec["rows"]:
+        p = reading_path(out, s, c)
+        if not p.exists():
+            continue
+        rec = json.loads(p.read_text(encoding="utf-8"))
+        groups = list(rec["cells"].items()) + [(POOLED, rec["pooled"])]
+        for phi, rs in groups:
+            for r in rs:
                 rows.append(
                     {
                         "source": s,
