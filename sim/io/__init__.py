@@ -3,11 +3,21 @@
 One module per format: `lammps` (LAMMPS/LIGGGHTS text dumps), `contacts` (contact lists:
 LAMMPS local dumps and tables, with normal forces), `gsd` (HOOMD/OVITO GSD), `extxyz`
 (extended XYZ), `table` (CSV). `frame` holds the `ExternalFrame` every reader returns,
-`dispatch` picks the reader from the extension (`read_frame`), and `convert` turns a
-frame into a `Packing` (`to_packing`, `read_packing`: base, floor, supporting triplets).
-`formats` re-exports all of them under the former single module's name.
+`dispatch` picks the reader from the extension (`read_frame`), `base` chooses the base
+spheres by a stated rule (`choose_base`), and `convert` turns a frame into a `Packing`
+(`to_packing`, `read_packing`: base, floor, contact checks, supporting triplets).
+`analysis` is the bridge analysis of a whole file or run (`analyze_file`, what
+`bridgestat analyze` writes) and `outputs` checks output paths before any work.
+`formats` re-exports the readers and writers under the former single module's name.
 """
 
+from .analysis import AnalysisOptions as AnalysisOptions
+from .analysis import AnalysisResult as AnalysisResult
+from .analysis import ConfigAnalysis as ConfigAnalysis
+from .analysis import analyze_file as analyze_file
+from .base import BASE_RULES as BASE_RULES
+from .base import BaseChoice as BaseChoice
+from .base import choose_base as choose_base
 from .contacts import FORCE_NAMES as FORCE_NAMES
 from .contacts import read_contact_forces as read_contact_forces
 from .contacts import read_contact_list as read_contact_list
@@ -24,4 +34,8 @@ from .frame import FormatError as FormatError
 from .gsd import read_gsd as read_gsd
 from .gsd import write_gsd as write_gsd
 from .lammps import read_lammps_dump as read_lammps_dump
+from .outputs import OutputPathError as OutputPathError
+from .outputs import check_output_file as check_output_file
+from .outputs import prepare_output_folder as prepare_output_folder
+from .table import BASE_FLAG_NAMES as BASE_FLAG_NAMES
 from .table import read_csv as read_csv
