@@ -260,3 +260,24 @@ def test_tiny_study_end_to_end_and_resume(tmp_path):
     # a changed definition of a complete cell is refused, not mixed in
     changed = _write(tmp_path, TINY.replace("mc_sweeps = 50", "mc_sweeps = 60"), "changed.toml")
     assert main(["study", str(changed), "--out", str(out), "--resume", "--no-progress"]) == 2
+
+
+@pytest.mark.parametrize("name", ["screening", "finalists"])
+def test_committed_specs_are_valid(name, monkeypatch):
+    """The SPEC templates under paper/study/specs parse (DEM availability aside: their
+    DEM sources are checked against LAMMPS only when run)."""
+    from sim.bridges.triplets import TRIPLET_RULES
+
+    needed = {"random", "force"} if name == "screening" else set()
+    if not needed <= set(TRIPLET_RULES):
+        pytest.skip(f"triplet rules {sorted(needed - set(TRIPLET_RULES))} not installed")
+    monkeypatch.setattr(spec_mod, "dem_available", lambda: None)
+    path = Path(__file__).parents[2] / "paper" / "study" / "specs" / f"{name}.toml"
+    spec = load_spec(path)
+    sims = [s for s in spec.sources if s.kind == "simulator"]
+    if name == "screening":
+        assert len(spec.cells()) >= 24
+        assert all(s.n >= 1000 for s in spec.sources if hasattr(s, "n"))
+    else:
+        assert all(s.n == 2200 and s.configs == 100 for s in sims)
+        assert set(spec.phis) == {0.56, 0.58}

@@ -200,30 +200,12 @@ def _run_packing(job: PackingJob, progress: bool = False) -> dict[str, Any]:
 
 
 def _run_chain_job(job: PackingJob, progress: bool) -> None:
+    """Start the chain, or continue it when its file exists (`sim.run_chain` resume:
+    the stored `ChainSpec` must equal this one, except the number of configurations)."""
     import sim
 
     s: SimulatorSource = job.source
-    path = Path(job.path)
-    if path.exists():  # the stored run knows its own settings; only extend it
-        sim.run_chain(path, configs=s.configs, resume=True, progress=progress)
-        return
-    kw: dict[str, Any] = {
-        "n": s.n,
-        "configs": s.configs,
-        "seed": job.seed,
-        "params": s.restructure_params(),
-        "every": s.every,
-        "warmup": s.warmup,
-        "max_warmup": s.max_warmup,
-        "lx": s.lx,
-        "ly": s.ly,
-        "progress": progress,
-    }
-    if s.calibration is not None:
-        kw.update(phi=job.phi, calibration=s.calibration)
-    else:
-        kw.update(amplitude=s.amplitude_for(job.phi))
-    sim.run_chain(path, **kw)
+    sim.run_chain(s.chain_spec(job.phi, job.seed), job.path, resume=True, progress=progress)
 
 
 def _run_pour_job(job: PackingJob) -> None:

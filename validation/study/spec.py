@@ -257,6 +257,27 @@ class SimulatorSource:
 
         return sim.RestructureParams.from_dict(dict(self.params))
 
+    def chain_spec(self, phi: float, seed: int) -> Any:
+        """The `sim.ChainSpec` of the chain at target `phi` with `seed` (validated)."""
+        import sim
+
+        kw: dict[str, Any] = {
+            "n": self.n,
+            "configs": self.configs,
+            "seed": seed,
+            "params": dict(self.params),
+            "every": self.every,
+            "warmup": self.warmup,
+            "max_warmup": self.max_warmup,
+            "lx": self.lx,
+            "ly": self.ly,
+        }
+        if self.calibration is not None:
+            kw.update(phi=phi, calibration=self.calibration)
+        else:
+            kw.update(amplitude=self.amplitude_for(phi))
+        return sim.ChainSpec.from_keywords(**kw)
+
     def amplitude_for(self, phi: float) -> float | None:
         for t, a in self.amplitude:
             if abs(t - phi) < 1e-9:
@@ -572,7 +593,7 @@ def _simulator(t: Mapping[str, Any], path: str, base: Path, phis: tuple[float, .
     def opt_len(k: str) -> float | None:
         return None if k not in t else _float(t[k], f"{path}.{k}", 3.0)
 
-    return SimulatorSource(
+    src = SimulatorSource(
         name=name,
         n=_int(t["n"], f"{path}.n", 10),
         configs=_int(t["configs"], f"{path}.configs", 1, 100000),
@@ -587,6 +608,12 @@ def _simulator(t: Mapping[str, Any], path: str, base: Path, phis: tuple[float, .
         lx=opt_len("lx"),
         ly=opt_len("ly"),
     )
+    for phi in src.phis:  # the chains' own validation, before anything runs
+        try:
+            src.chain_spec(phi, src.seeds[0])
+        except (TypeError, ValueError, OSError) as exc:
+            raise SpecError(path, f"chain at Phi {phi_label(phi)}: {exc}") from None
+    return src
 
 
 def _dem(t: Mapping[str, Any], path: str) -> DemSource:
