@@ -659,8 +659,13 @@ def run_study(
         )
     (out / "cells").mkdir(parents=True, exist_ok=True)
     (out / "runs").mkdir(exist_ok=True)
-    if spec.path is not None and not (out / "spec.toml").exists():
-        shutil.copyfile(spec.path, out / "spec.toml")
+    if spec.path is not None:  # the SPEC that was run; an older, different one kept aside
+        kept = out / "spec.toml"
+        new = Path(spec.path).read_bytes()
+        if kept.exists() and kept.read_bytes() != new:
+            kept.rename(out / f"spec.old-{_utc()}.toml")
+        if not kept.exists():
+            kept.write_bytes(new)
     failures: dict[str, str] = {}
     computed: list[str] = []
     reused: list[str] = []

@@ -15,7 +15,7 @@ The SPEC is a TOML file::
     n_boot = 50                 # bootstrap replicates over configurations (default 50)
     seed = 1                    # bootstrap seed (default 1)
     [study.analysis]            # AnalysisOptions overrides for every convention
-    theta_min_count = 10
+    theta_min_count = 10        # (the nonlinear model is off unless nonlinear = true)
     [study.tolerance]           # relative tolerances of the joint-match score
     p = 0.10                    # (default DEFAULT_REL_TOL = 0.10 for every quantity)
 
