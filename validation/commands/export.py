@@ -66,14 +66,8 @@ def properties(packing, *, bridges: bool = True) -> dict:  # noqa: ANN001
         "is_base": packing.is_base.astype(np.int32),
         "stable": packing.stable.astype(np.int32),
     }
-    find_bridges = getattr(sim, "find_bridges", None)
-    if find_bridges is None:
-        try:
-            from sim.bridges import find_bridges
-        except ImportError:
-            find_bridges = None
-    if bridges and find_bridges is not None:
-        cat = find_bridges(packing)
+    if bridges:
+        cat = sim.find_bridges(packing)
         labels = np.asarray(cat.labels, dtype=np.int32)
         sizes = np.zeros(packing.n, dtype=np.int32)
         if len(cat):
@@ -87,14 +81,16 @@ def properties(packing, *, bridges: bool = True) -> dict:  # noqa: ANN001
 def run(args: argparse.Namespace) -> int:
     try:
         import sim
-        import sim.io
         from sim.chains.store import RunFileError
+        from validation.outputs import check_output_file
 
         out = Path(args.out)
         fmt = output_format(out, args.format)
         if not Path(args.run_file).exists():
             raise FileNotFoundError(f"{args.run_file}: no such file")
-        sim.io.check_output_file(out, force_hint=None)
+        check_output_file(out)
+        if out.exists():
+            raise FileExistsError(f"--out {out} exists; nothing is overwritten")
         run_ = sim.load_run(args.run_file)
         if len(run_) == 0:
             raise ValueError(f"{args.run_file}: no configuration stored yet")
