@@ -281,3 +281,53 @@ def test_committed_specs_are_valid(name, monkeypatch):
     else:
         assert all(s.n == 2200 and s.configs == 100 for s in sims)
         assert set(spec.phis) == {0.56, 0.58}
+
+
+@pytest.mark.slow
+def test_dem_study_end_to_end(tmp_path):
+    """A LAMMPS pour (N = 300, gentle, friction 1) through three inferring conventions:
+    the DEM cells exist, history is not applicable, and Z, the fraction in bridges and
+    the spheres without a triplet are measured (minutes; needs LAMMPS)."""
+    from sim.bridges.triplets import TRIPLET_RULES
+
+    if spec_mod.dem_available() is not None or "force" not in TRIPLET_RULES:
+        pytest.skip("needs sim.dem with LAMMPS and the force rule")
+    text = """
+    [study]
+    name = "dem"
+    n_boot = 4
+    [study.analysis]
+    theta_min_count = 3
+    lsq_min_count = 2
+    nu_min_count = 2
+
+    [[source]]
+    name = "dem-gentle"
+    kind = "dem"
+    protocol = "gentle"
+    friction = 1.0
+    n = 300
+
+    [[convention]]
+    name = "history"
+    [[convention]]
+    name = "lowest"
+    triplets = "infer"
+    [[convention]]
+    name = "force"
+    triplets = "infer"
+    rule = "force"
+    """
+    spec = _write(tmp_path, text)
+    out = tmp_path / "study"
+    assert main(["study", str(spec), "--out", str(out), "--no-progress"]) == 0
+    assert (out / "pours" / "dem-gentle-seed1" / "pour.json").exists()
+    table = pd.read_csv(out / "study.csv", dtype={"phi": str})
+    assert set(table["phi"]) == {"measured", "pooled"}
+    assert set(table["convention"]) == {"lowest", "force"}
+    for q in ("Z", "fraction_in_bridges", "no_triplet_fraction", "phi"):
+        assert table.loc[table["quantity"] == q, "value"].notna().all(), q
+    assert (
+        "dem-gentle x history (dem packings have no deposition history)"
+        in (out / "study.md").read_text()
+    )
