@@ -209,10 +209,10 @@ def _knob_figure(spec: StudySpec, table: Any, out: Path, knob: str, groups: dict
             and all(x > 0 for pts in groups.values() for _, x in pts)
         ):
             ax.set_xscale("log")
-        if none_x:
-            ticks = list(ax.get_xticks())
-            ax.set_xticks([t for t in ticks if t < none_x[0][1] - 0.1] + [none_x[0][1]])
-            ax.set_xticklabels([f"{t:g}" for t in ticks if t < none_x[0][1] - 0.1] + ["none"])
+        if none_x:  # the finite values where they are, "none" (no limit) at the right
+            xs = sorted({x for pts in groups.values() for _, x in pts})
+            ax.set_xticks(xs)
+            ax.set_xticklabels(["none" if x == none_x[0][1] else f"{x:g}" for x in xs])
     axes[0].legend(fontsize=6)
     fig.suptitle(f"study {spec.name}: pooled numbers against {knob}", y=1.03, fontsize=11)
     fig.tight_layout()
