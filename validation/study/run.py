@@ -388,7 +388,11 @@ def _cell_tables(spec: StudySpec, cell: Cell, out: Path) -> tuple[Any, Any]:
 
 
 def _estimate_rows(est: dict[str, Any], configs: Any, n_bridges: int) -> list[dict[str, Any]]:
+    """The stored rows of one cell or reading. A bootstrap over configurations needs two
+    or more of them: with one (a single DEM pour) every replicate is the same packing,
+    so the analytic standard error is used where the estimator has one, else NaN."""
     rows = []
+    single = len(configs) < 2
     for q in QUANTITIES:
         if q == "no_triplet_fraction":
             f = configs["n_no_triplet"].to_numpy(float) / configs["n_mobile"].to_numpy(float)
@@ -402,6 +406,8 @@ def _estimate_rows(est: dict[str, Any], configs: Any, n_bridges: int) -> list[di
             e = est.get(q)
             v = math.nan if e is None else float(e.value)
             se = math.nan if e is None else float(e.stderr)
+            if single and e is not None:
+                se = float(e.stderr_analytic)
             rows.append(
                 {"quantity": q, "value": v, "stderr": se, "poor_fit": bool(e and e.poor_fit)}
             )

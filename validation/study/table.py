@@ -66,6 +66,24 @@ def collect(spec: StudySpec, out: Path) -> Any:
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
+def poor_fits(spec: StudySpec, out: Path | None) -> set[tuple[str, str, str, str]]:
+    """(source, convention, phi, quantity) whose fit failed its goodness-of-fit test
+    (`validation.fits.POOR_FIT_P_VALUE`), from the stored reading records."""
+    from .run import reading_path
+
+    flags: set[tuple[str, str, str, str]] = set()
+    if out is None:
+        return flags
+    for s, c in spec.readings():
+        p = reading_path(out, s, c)
+        if not p.exists():
+            continue
+        rec = json.loads(p.read_text(encoding="utf-8"))
+        for phi, rs in list(rec["cells"].items()) + [(POOLED, rec["pooled"])]:
+            flags |= {(s, c, phi, r["quantity"]) for r in rs if r.get("poor_fit")}
+    return flags
+
+
 def write_csv(table: Any, path: Path) -> None:
     table.to_csv(path, index=False, columns=list(COLUMNS), float_format="%.6g")
 
@@ -239,10 +257,16 @@ def markdown(
             prow.append(f"{t.value:g}")
     L.append("| " + " | ".join(prow + ["", "", ""]) + " |")
     chi = {(s.source, s.convention): s for s in scores}
+    poor = poor_fits(spec, out)
+
+    def cell(s: str, c: str, phi: str, q: str, vals: dict) -> str:
+        mark = " †" if (s, c, phi, q) in poor else ""
+        return _fmt(*vals.get(q, (math.nan, math.nan))) + mark
+
     pooled = _pivot(table, POOLED)
     for (s, c, _), vals in pooled.items():
         row = [f"{s} / {c}"]
-        row += [_fmt(*vals.get(q, (math.nan, math.nan))) for q in PAPER_QUANTITIES]
+        row += [cell(s, c, POOLED, q, vals) for q in PAPER_QUANTITIES]
         row.append(_fmt(vals.get("no_triplet_fraction", (math.nan, math.nan))[0]))
         row.append(_fmt(vals.get("n_configs", (math.nan, math.nan))[0]))
         sc = chi.get((s, c))
@@ -250,8 +274,10 @@ def markdown(
         L.append("| " + " | ".join(row) + " |")
     L += [
         "",
-        "χ²: the joint-match score (below); * = some quantities not measured. "
-        "'no triplet': fraction of mobile spheres without a supporting triplet.",
+        "χ²: the joint-match score (below); * = some quantities not measured; † = poor "
+        "fit (chi² p-value below validation.fits.POOR_FIT_P_VALUE; reported, not hidden). "
+        "'no triplet': fraction of mobile spheres without a supporting triplet. A reading "
+        "of one configuration (one pour) has analytic errors only, or none.",
     ]
     # per-Phi cells
     L += ["", "## Per volume fraction", ""]
@@ -261,7 +287,7 @@ def markdown(
         if phi == POOLED:
             continue
         row = [f"{s} / {c}", phi, _fmt(*vals.get("phi", (math.nan, math.nan)))]
-        row += [_fmt(*vals.get(q, (math.nan, math.nan))) for q in PAPER_QUANTITIES]
+        row += [cell(s, c, phi, q, vals) for q in PAPER_QUANTITIES]
         L.append("| " + " | ".join(row) + " |")
     # spread
     L += ["", "## Spread across readings (pooled numbers)", ""]
