@@ -328,6 +328,83 @@ def test_dem_study_end_to_end(tmp_path):
     for q in ("Z", "fraction_in_bridges", "no_triplet_fraction", "phi"):
         assert table.loc[table["quantity"] == q, "value"].notna().all(), q
     assert (
-        "dem-gentle x history (dem packings have no deposition history)"
+        "dem-gentle x history (DEM pours have no deposition history)"
         in (out / "study.md").read_text()
     )
+
+
+def _write_lammps(packing, folder: Path) -> None:
+    """A packing as `bridgestat pour` writes it: particles.dump (base spheres type 2) and
+    a local dump of contacts with a normal-force column."""
+    import numpy as np
+
+    import sim
+
+    folder.mkdir(parents=True)
+    lx, ly = float(packing.box[0]), float(packing.box[1])
+    top = float(packing.points[:, 2].max()) + 2
+    head = f"ITEM: BOX BOUNDS pp pp ff\n0 {lx:.17g}\n0 {ly:.17g}\n0 {top:.17g}\n"
+    rows = [
+        f"{i + 1} {2 if b else 1} {x:.17g} {y:.17g} {z:.17g} {d / 2:.17g}"
+        for i, ((x, y, z), b, d) in enumerate(
+            zip(packing.points, packing.is_base, packing.diameters, strict=True)
+        )
+    ]
+    (folder / "particles.dump").write_text(
+        f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n{packing.n}\n{head}"
+        "ITEM: ATOMS id type x y z radius\n" + "\n".join(rows) + "\n"
+    )
+    pairs = sim.contacts(packing, tol=1e-6)
+    fn = np.linspace(1.0, 2.0, len(pairs))
+    rows = [f"{i + 1} {j + 1} {f:.17g}" for (i, j), f in zip(pairs, fn, strict=True)]
+    (folder / "contacts.dump").write_text(
+        f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n{len(pairs)}\n{head}"
+        "ITEM: ENTRIES id1 id2 fn\n" + "\n".join(rows) + "\n"
+    )
+
+
+def test_packing_files_source(tmp_path):
+    """Packing files of another code (two deposits written as LAMMPS dumps): history is
+    not applicable, the inferred convention gives a `measured` cell with Z, Phi and the
+    fraction in bridges measured."""
+    import sim
+
+    for seed in (1, 2):
+        pk = sim.deposit(300, lx=5.0, ly=5.0, seed=seed)
+        _write_lammps(pk, tmp_path / f"pack{seed}")
+    text = """
+    [study]
+    name = "files"
+    n_boot = 4
+    [study.analysis]
+    theta_min_count = 3
+    lsq_min_count = 2
+    nu_min_count = 2
+    [[source]]
+    name = "files"
+    kind = "packings"
+    packings = ["pack1", { particles = "pack2/particles.dump", contacts = "pack2/contacts.dump" }]
+    base_types = [2]
+    [[convention]]
+    name = "history"
+    [[convention]]
+    name = "lowest"
+    triplets = "infer"
+    """
+    spec = _write(tmp_path, text)
+    out = tmp_path / "study"
+    assert main(["study", str(spec), "--out", str(out), "--no-progress"]) == 0
+    table = pd.read_csv(out / "study.csv", dtype={"phi": str})
+    assert set(table["phi"]) == {"measured", "pooled"}
+    assert set(table["convention"]) == {"lowest"}
+    cell = table[table["phi"] == "measured"].set_index("quantity")["value"]
+    assert cell["n_configs"] == 2
+    for q in ("Z", "phi", "fraction_in_bridges", "no_triplet_fraction"):
+        assert pd.notna(cell[q]), q
+    assert 0.3 < cell["phi"] < 0.7 and 3.0 < cell["Z"] < 7.0
+    md = (out / "study.md").read_text()
+    assert "files x history (packing files have no deposition history)" in md
+    # a missing packing file is named before anything runs
+    (tmp_path / "pack2" / "contacts.dump").unlink()
+    with pytest.raises(SpecError, match=r"source\[0\]\.packings\[1\].*contacts.dump: no such file"):
+        load_spec(spec)

@@ -248,6 +248,16 @@ class _Config:
     frame: Any = None
 
 
+def _bulk_phi(packing: Any) -> float:
+    """Bulk Phi (`sim.volume_fraction`); NaN for a packing too thin for a bulk slab."""
+    import sim
+
+    try:
+        return float(sim.volume_fraction(packing))
+    except ValueError:
+        return math.nan
+
+
 def _bulk_z(packing: Any, pairs: np.ndarray) -> float:
     import sim
 
@@ -280,7 +290,7 @@ def _configurations(spec: StudySpec, cell: Cell, out: Path) -> Iterator[_Config]
 
         for seed in s.seeds:
             pk, pairs, forces = dem.read_pour(pour_dir(out, s.name, seed))
-            yield _Config(pk, float(sim.volume_fraction(pk)), _bulk_z(pk, pairs), pairs, forces)
+            yield _Config(pk, _bulk_phi(pk), _bulk_z(pk, pairs), pairs, forces)
     elif isinstance(s, PackingsSource):
         for files in s.packings:
             frame = sim.read_frame(files.particles)
@@ -325,12 +335,10 @@ def _identify(spec: StudySpec, cell: Cell, cfg: _Config, k: int) -> tuple[Any, A
                 kw["contact_tol"] = src.contact_tol
                 if src.base_types is not None:
                     kw["base_types"] = list(src.base_types)
-            if "contact_forces" not in kw and cfg.forces is not None:
-                kw["contact_forces"] = cfg.forces
             kw.setdefault("seed", 0)
             pk, rep = sim.to_packing(cfg.frame, contact_pairs=cfg.pairs, infer=True, **kw)
             cfg.packing = pk
-            cfg.phi = float(sim.volume_fraction(pk))
+            cfg.phi = _bulk_phi(pk)
             cfg.Z = _bulk_z(pk, cfg.pairs)
         else:
             if cfg.pairs is not None:
@@ -390,7 +398,8 @@ def _cell_tables(spec: StudySpec, cell: Cell, out: Path) -> tuple[Any, Any]:
 def _estimate_rows(est: dict[str, Any], configs: Any, n_bridges: int) -> list[dict[str, Any]]:
     """The stored rows of one cell or reading. A bootstrap over configurations needs two
     or more of them: with one (a single DEM pour) every replicate is the same packing,
-    so the analytic standard error is used where the estimator has one, else NaN."""
+    so the analytic standard error is used where the estimator has one, else NaN. An
+    error of zero or round-off size (a degenerate fit) is stored as NaN, not as 0."""
     rows = []
     single = len(configs) < 2
     for q in QUANTITIES:
@@ -408,6 +417,8 @@ def _estimate_rows(est: dict[str, Any], configs: Any, n_bridges: int) -> list[di
             se = math.nan if e is None else float(e.stderr)
             if single and e is not None:
                 se = float(e.stderr_analytic)
+            if not se > 1e-12 * abs(v):  # zero or round-off size: no error estimate
+                se = math.nan
             rows.append(
                 {"quantity": q, "value": v, "stderr": se, "poor_fit": bool(e and e.poor_fit)}
             )

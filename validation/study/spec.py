@@ -103,6 +103,12 @@ MEASURED = "measured"
 POOLED = "pooled"
 
 SOURCE_KINDS = ("simulator", "dem", "packings", "runs")
+_KIND_NOUN = {
+    "simulator": "simulator packings",
+    "dem": "DEM pours",
+    "packings": "packing files",
+    "runs": "stored runs",
+}
 TRIPLET_SOURCES = ("history", "infer")
 AXIS_RULES = ("delaunay", "all_triplets")
 END_TO_END_RULES = ("graph", "max")
@@ -383,10 +389,11 @@ class Convention:
 
     def applies_to(self, source: Source) -> str | None:
         """None if the convention applies to `source`, else the reason it does not."""
+        what = _KIND_NOUN[source.kind]
         if self.triplets == "history" and not source.has_history:
-            return f"{source.kind} packings have no deposition history"
+            return f"{what} have no deposition history"
         if self.rule == "force" and not source.has_forces:
-            return f"{source.kind} packings carry no contact forces"
+            return f"{what} carry no contact forces"
         return None
 
 
