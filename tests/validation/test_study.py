@@ -36,7 +36,8 @@ n = 150
 configs = 2
 every = 1
 warmup = 1
-amplitude = { "0.58" = 0.10 }
+phi = [0.56, 0.58]
+amplitude = { "0.56" = 0.18, "0.58" = 0.10 }
 
 [[source]]
 name = "sim-b"
@@ -127,7 +128,7 @@ def test_unknown_key_is_named_with_allowed_keys(edit, path, allowed):
         ),
         (lambda d: d["source"][0].update(kind="md"), "source[0].kind", "simulator"),
         (lambda d: d["source"][0].update(n=-5), "source[0].n", "integer"),
-        (lambda d: d["source"][0].update(amplitude={"0.56": 0.2}), "source[0].amplitude", "0.56"),
+        (lambda d: d["source"][0].update(amplitude={"0.56": 0.2}), "source[0].amplitude", "0.58"),
         (
             lambda d: d["source"][1]["params"].update(stability="wobbly"),
             "source[1].params",
@@ -186,7 +187,7 @@ def test_not_applicable_cells_are_listed():
     history = spec.convention("history")
     assert history.applies_to(dem) is not None
     assert spec_mod.Convention("f", triplets="infer", rule="force").applies_to(spec.sources[0])
-    assert len(spec.cells()) == 4 and not spec.not_applicable()
+    assert len(spec.cells()) == 6 and not spec.not_applicable()
 
 
 def test_joint_score_exact_residuals():
@@ -220,9 +221,14 @@ def test_tiny_study_end_to_end_and_resume(tmp_path):
     assert main(argv) == 0
     table = pd.read_csv(out / "study.csv", dtype={"phi": str})
     assert tuple(table.columns) == COLUMNS
-    assert set(table["phi"]) == {"0.58", "pooled"}
+    assert set(table["phi"]) == {"0.56", "0.58", "pooled"}
+    assert set(table.loc[table["source"] == "sim-b", "phi"]) == {"0.58", "pooled"}
     for (s, c, phi), g in table.groupby(["source", "convention", "phi"]):
         assert set(PAPER_KEYS) <= set(g["quantity"]), (s, c, phi)
+    # the pooled configurations are those of both Phi
+    n = table[table["quantity"] == "n_configs"].set_index(["source", "convention", "phi"])
+    assert n.loc[("sim-a", "lowest", "pooled"), "value"] == 4
+    assert n.loc[("sim-a", "lowest", "0.56"), "value"] == 2
     readings = set(zip(table["source"], table["convention"], strict=True))
     assert readings == {(s, c) for s in ("sim-a", "sim-b") for c in ("history", "lowest")}
     # measured, not placeholders: Z and the fraction in bridges are finite everywhere
@@ -235,7 +241,7 @@ def test_tiny_study_end_to_end_and_resume(tmp_path):
             assert (out / f"{stem}.{ext}").stat().st_size > 0
     assert (out / "runs" / "sim-a-phi0.58-seed1.h5").exists()
     cells = sorted((out / "cells").glob("*.json"))
-    assert len(cells) == 8  # 4 cells + 4 readings
+    assert len(cells) == 10  # 6 cells + 4 readings
     stamp = {p.name: p.stat().st_mtime_ns for p in cells}
 
     # a finished study is refused without --resume / --force; nothing is touched
@@ -246,7 +252,7 @@ def test_tiny_study_end_to_end_and_resume(tmp_path):
     from validation.study import run_study
 
     res = run_study(load_spec(spec), out, resume=True, progress=False)
-    assert res.computed == [] and len(res.reused) == 8 and not res.failures
+    assert res.computed == [] and len(res.reused) == 10 and not res.failures
     assert {p.name: p.stat().st_mtime_ns for p in cells} == stamp
 
     # an interrupted study (one cell lost): only that cell and its reading are redone
