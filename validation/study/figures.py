@@ -83,13 +83,14 @@ def _quantities_figure(spec: StudySpec, table: Any, out: Path) -> list[Path]:
         for i, (s, c) in enumerate(readings):
             g = sub[(sub["source"] == s) & (sub["convention"] == c)]
             for r in g.itertuples(index=False):
-                if r.phi == POOLED:
-                    x, kw = i, {"color": "k", "marker": "s", "ms": 5, "zorder": 3}
+                if r.phi == POOLED:  # left of the per-Phi numbers when they are drawn
+                    x = i - 0.15 if (s, c) in multi else i
+                    kw = {"color": "k", "marker": "s", "ms": 5, "zorder": 3}
                 elif (s, c) not in multi:  # one Phi: its numbers are the pooled ones
                     continue
                 else:
                     k = phis.index(r.phi)
-                    x = i - width / 2 + width * (k + 1) / (len(phis) + 1)
+                    x = i + 0.05 + width * 0.5 * k / max(1, len(phis) - 1)
                     kw = {"color": colours[r.phi], "marker": "o", "ms": 3.5}
                 if math.isfinite(r.value):
                     se = r.stderr if math.isfinite(r.stderr) else 0.0
