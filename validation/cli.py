@@ -17,6 +17,7 @@ COMMANDS: dict[str, str] = {
     "pour": "validation.commands.pour",
     "reproduce": "validation.commands.reproduce",
     "paper": "validation.commands.paper",
+    "study": "validation.commands.study",
 }
 
 
