@@ -62,6 +62,7 @@ from .geometry import (
     cone_select,
     fall_entering_root,
     forces3,
+    forces3_xyz,
     triangle_contains,
 )
 
@@ -510,6 +511,16 @@ def sphere_turn(i, pos, cl, step, ctol, crit, ws):
     return ST_MOVED
 
 
+@njit(cache=True, inline="always")
+def _support_normal(i, j, pos, hx, hy, lx, ly, ctol):
+    """Unit normal from support j to sphere i and whether j is within ``ctol`` of contact."""
+    dx = min_image(pos[i, 0] - pos[j, 0], hx, lx)
+    dy = min_image(pos[i, 1] - pos[j, 1], hy, ly)
+    dz = pos[i, 2] - pos[j, 2]
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return dist - 1.0 <= ctol, dx / dist, dy / dist, dz / dist
+
+
 @njit(cache=True)
 def triplet_valid(i, sup, pos, gf, ctol, crit, eps):
     """Whether sphere ``i``'s recorded support ``sup`` (3 ids, or ``(FLOOR, -1, -1)``)
@@ -518,30 +529,25 @@ def triplet_valid(i, sup, pos, gf, ctol, crit, eps):
     the triangle of the supports' centres with barycentric tolerance ``eps``)."""
     if sup[0] == FLOOR_ID and sup[1] == -1 and sup[2] == -1:
         return pos[i, 2] - 0.5 <= ctol
+    if sup[0] < 0 or sup[1] < 0 or sup[2] < 0:
+        return False
     lx = gf[0]
     ly = gf[1]
     hx = 0.5 * lx
     hy = 0.5 * ly
-    nrm = np.empty((3, 3))
-    for k in range(3):
-        j = sup[k]
-        if j < 0:
-            return False
-        dx = min_image(pos[i, 0] - pos[j, 0], hx, lx)
-        dy = min_image(pos[i, 1] - pos[j, 1], hy, ly)
-        dz = pos[i, 2] - pos[j, 2]
-        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if dist - 1.0 > ctol:
-            return False
-        nrm[k, 0] = dx / dist
-        nrm[k, 1] = dy / dist
-        nrm[k, 2] = dz / dist
+    ok, ax, ay, az = _support_normal(i, sup[0], pos, hx, hy, lx, ly, ctol)
+    if not ok:
+        return False
+    ok, bx, by, bz = _support_normal(i, sup[1], pos, hx, hy, lx, ly, ctol)
+    if not ok:
+        return False
+    ok, cx, cy, cz = _support_normal(i, sup[2], pos, hx, hy, lx, ly, ctol)
+    if not ok:
+        return False
     if crit == CRIT_CONE:
-        ok, l1, l2, l3 = forces3(nrm[0], nrm[1], nrm[2])
-        return ok and l1 >= -eps and l2 >= -eps and l3 >= -eps
-    return triangle_contains(
-        -nrm[0, 0], -nrm[0, 1], -nrm[1, 0], -nrm[1, 1], -nrm[2, 0], -nrm[2, 1], eps
-    )
+        okf, l1, l2, l3 = forces3_xyz(ax, ay, az, bx, by, bz, cx, cy, cz)
+        return okf and l1 >= -eps and l2 >= -eps and l3 >= -eps
+    return triangle_contains(-ax, -ay, -bx, -by, -cx, -cy, eps)
 
 
 @njit(cache=True)

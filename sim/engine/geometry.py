@@ -189,9 +189,12 @@ def cone_select(nrm, m, lam_min, out_idx, out_lam, out_v):
 def forces3(n1, n2, n3):
     """Normal forces ``lambda`` with ``sum lambda_k n_k = z`` (weight held); returns
     ``(ok, l1, l2, l3)``, ``ok`` False when the normals are (nearly) coplanar."""
-    ax, ay, az = n1[0], n1[1], n1[2]
-    bx, by, bz = n2[0], n2[1], n2[2]
-    cx, cy, cz = n3[0], n3[1], n3[2]
+    return forces3_xyz(n1[0], n1[1], n1[2], n2[0], n2[1], n2[2], n3[0], n3[1], n3[2])
+
+
+@njit(cache=True, inline="always")
+def forces3_xyz(ax, ay, az, bx, by, bz, cx, cy, cz):
+    """`forces3` of the normals ``a, b, c`` given by their components."""
     det = ax * (by * cz - bz * cy) - bx * (ay * cz - az * cy) + cx * (ay * bz - az * by)
     if abs(det) < 1e-12:
         return False, 0.0, 0.0, 0.0

@@ -42,14 +42,13 @@ from .cells import (
     build_cells,
     cell_update,
     check_memory,
-    gather,
     grid_cells,
     make_grid,
-    min_image,
     overlaps_any,
     worst_overlap,
     wrap_coord,
 )
+from .compression import MC_SKIN, mc_compress
 from .invariants import OverlapError, check_packing
 
 __all__ = ["RestructureParams", "CycleInfo", "restructure", "check_hard_spheres"]
@@ -259,107 +258,6 @@ def _horizontal_moves(pos, order, cl, h, shrinks, seed):
     return acc
 
 
-MC_SKIN = 0.8  # Verlet skin of the MC neighbour lists (reduced in narrow boxes)
-MC_NB_CAP = 128
-
-
-@njit(cache=True)
-def _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, rlist):
-    n = pos.shape[0]
-    present = np.ones(n, dtype=np.bool_)
-    cl = build_cells(pos, present, gi, gf)
-    dvec = np.empty((MC_NB_CAP, 3))
-    cells = np.empty(27, dtype=np.int64)
-    for k in range(n):
-        ref[k, 0] = pos[k, 0]
-        ref[k, 1] = pos[k, 1]
-        ref[k, 2] = pos[k, 2]
-    for a in range(mobile.shape[0]):
-        i = mobile[a]
-        c = gather(i, pos[i, 0], pos[i, 1], pos[i, 2], pos, cl, rlist, nbl[i], dvec, cells)
-        if c < 0:
-            return False
-        nbc[i] = c
-    return True
-
-
-@njit(cache=True)
-def _mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin):
-    """Metropolis compression with Verlet lists of radius ``1 + skin`` (grid cells
-    ``gi, gf`` of side ``>= 1 + skin``), rebuilt whenever a trial position is more than
-    ``skin / 2`` from its sphere's position at the last build; every sphere within 1
-    of a trial position is then in the list, so the overlap test is exact (and the result
-    identical to a cell-list test)."""
-    np.random.seed(seed)
-    n = pos.shape[0]
-    nm = mobile.shape[0]
-    lx = gf[0]
-    ly = gf[1]
-    hx = 0.5 * lx
-    hy = 0.5 * ly
-    ref = np.empty((n, 3))
-    nbl = np.empty((n, MC_NB_CAP), dtype=np.int64)
-    nbc = np.zeros(n, dtype=np.int64)
-    half2 = (0.5 * skin) ** 2
-    if not _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, 1.0 + skin):
-        return -1, 0, 0, 0
-    builds = 1
-    acc = 0
-    tried = 0
-    done = 0
-    zsum = 0.0
-    for a in range(nm):
-        zsum += pos[mobile[a], 2]
-    z_ref = zsum / max(nm, 1)
-    for sw in range(sweeps):
-        for _t in range(nm):
-            i = mobile[np.random.randint(0, nm)]
-            dx = delta * (np.random.random() - 0.5)
-            dy = delta * (np.random.random() - 0.5)
-            dz = delta * (np.random.random() - 0.5)
-            u = np.random.random()
-            tried += 1
-            z = pos[i, 2] + dz
-            if z < 0.5:
-                continue
-            if dz > 0.0 and u >= math.exp(-dz / temp):
-                continue
-            x = wrap_coord(pos[i, 0] + dx, lx)
-            y = wrap_coord(pos[i, 1] + dy, ly)
-            ex = min_image(x - ref[i, 0], hx, lx)
-            ey = min_image(y - ref[i, 1], hy, ly)
-            ez = z - ref[i, 2]
-            if ex * ex + ey * ey + ez * ez > half2:
-                if not _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, 1.0 + skin):
-                    return -1, 0, 0, 0
-                builds += 1
-            hit = False
-            for b in range(nbc[i]):
-                j = nbl[i, b]
-                qx = min_image(x - pos[j, 0], hx, lx)
-                qy = min_image(y - pos[j, 1], hy, ly)
-                qz = z - pos[j, 2]
-                if qx * qx + qy * qy + qz * qz < 1.0:
-                    hit = True
-                    break
-            if hit:
-                continue
-            pos[i, 0] = x
-            pos[i, 1] = y
-            pos[i, 2] = z
-            acc += 1
-        done = sw + 1
-        if window > 0 and done % window == 0:
-            zsum = 0.0
-            for a in range(nm):
-                zsum += pos[mobile[a], 2]
-            zm = zsum / max(nm, 1)
-            if z_ref - zm < tol:
-                break
-            z_ref = zm
-    return acc, tried, done, builds
-
-
 def _seeds(seed: Any, k: int) -> list[int]:
     """``k`` independent 32-bit seeds from ``seed`` (an int, a sequence of ints, or a
     `numpy.random.SeedSequence`, which is copied, not advanced)."""
@@ -488,7 +386,7 @@ def restructure(
         if skin < 0.01:
             raise ValueError(f"restructure: box {lx} x {ly} too small (sides must be >= 3.15 d)")
         gi_mc, gf_mc = make_grid(lx, ly, zmin, zmc, 1.0 + skin + 1e-9)
-        acc, tried, done, _builds = _mc_compress(
+        acc, tried, done, _builds = mc_compress(
             pos,
             mobile,
             gi_mc,
