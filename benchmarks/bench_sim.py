@@ -1,27 +1,38 @@
-"""Benchmark of one restructuring cycle: seconds per stage, ratio to a numpy baseline.
+"""Benchmark of one restructuring cycle: seconds per stage, ratio to a numpy baseline,
+peak memory and Monte Carlo throughput.
 
-Seconds per cycle at N = 500, 2200, 10000 mobile spheres (cell side scaled so the
-deposit height stays ~20 d, as a chain at fixed geometry would), the split between
-dilation, MC compression and drop and roll, and the fitted exponent of cost against N.
-The machine may be shared, so every time is also given as a ratio to a baseline run in
-the same process: one numpy brute-force pass of all N^2 minimum-image pair distances
-of N = 2200 points (counting contacts), best of 5.
+For N = 500, 2200, 10^4 and 10^5 mobile spheres (cell side scaled so the deposit height
+stays ~20 d, as a chain at fixed geometry would): seconds per cycle (wall and CPU), the
+split between dilation, MC compression and drop and roll, the peak resident memory of
+the process, and the MC throughput (hard-sphere trial moves per CPU second, measured
+on the restructured packing, whose bulk volume fraction is printed), plus the fitted
+exponent of cost against N. Every size runs in a fresh process (so that its peak memory
+is its own) which also measures the baseline: one numpy brute-force pass of all N^2
+minimum-image pair distances of N = 2200 points (counting contacts), best of 5. The
+machine may be shared: compare ratios, not seconds. Everything runs on one thread.
 
-Run: ``python benchmarks/bench_sim.py [--quick] [--cycles K]``.
+Run: ``python benchmarks/bench_sim.py [--quick] [--sizes 500,2200] [--cycles K]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import json
 import math
+import resource
+import subprocess
+import sys
 import time
 
 import numpy as np
 
 import sim
 
+restructure_module = importlib.import_module("sim.engine.restructure")
 
-def baseline(n: int = 2200, repeats: int = 5) -> float:
+
+def baseline(n: int = 2200, repeats: int = 5) -> tuple[float, float]:
     rng = np.random.default_rng(0)
     lx = 10.0
     pts = rng.uniform(0, 1, size=(n, 3)) * [lx, lx, 20.0]
@@ -38,6 +49,36 @@ def baseline(n: int = 2200, repeats: int = 5) -> float:
         best_cpu = min(best_cpu, time.process_time() - c0)
     assert count >= n
     return best, best_cpu
+
+
+def mc_throughput(p: sim.Packing, params: sim.RestructureParams, sweeps: int) -> float:
+    """Trial moves per CPU second of the MC kernel on the packing ``p`` as it is."""
+    comp = importlib.import_module("sim.engine.compression")
+    from sim.engine.cells import make_grid
+
+    pos = p.wrapped_points()
+    mobile = np.flatnonzero(~np.asarray(p.is_base)).astype(np.int64)
+    skin = min(comp.MC_SKIN, min(p.lx, p.ly) / 3.0 - 1.0 - 1e-6)
+    gi, gf = make_grid(p.lx, p.ly, pos[:, 2].min() - 0.5, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
+    perm = restructure_module._cell_order(pos, gi, gf)  # as `sim.restructure` runs it
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.size)
+    pos = pos[perm]
+    mobile = inv[mobile]
+
+    def run(q: np.ndarray, k: int) -> tuple[int, int, int, int]:
+        return comp.mc_compress(
+            q, mobile, gi, gf, params.mc_delta, params.mc_temperature, k, 0, 0.0, 1, skin
+        )
+
+    run(pos.copy(), 1)  # compile / cache load
+    best = math.inf
+    for _ in range(2):
+        q = pos.copy()
+        c0 = time.process_time()
+        _acc, tried, _done, _ = run(q, sweeps)
+        best = min(best, time.process_time() - c0)
+    return tried / best
 
 
 def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> dict:
@@ -61,9 +102,15 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
         unstable.append(info.n_unstable)
         rounds.append(info.rounds)
     k = float(cycles)
+    mc_rate = mc_throughput(p, params, sweeps=max(10, min(300, 660000 // max(n, 1))))
+    # peak memory of the simulation, before the baseline's N^2 arrays
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    tb, tb_cpu = baseline()
     return dict(
         n=n,
         side=side,
+        baseline=tb,
+        baseline_cpu=tb_cpu,
         t_deposit=t_dep,
         t_cycle=tot / k,
         cpu_cycle=cpu / k,
@@ -72,39 +119,68 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
         t_drop=drop / k,
         unstable=unstable,
         rounds=rounds,
+        phi=float(sim.volume_fraction(p)),
+        mc_rate=mc_rate,
+        peak_bytes=peak,
     )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 500, 2200 only, 2 cycles")
-    ap.add_argument("--cycles", type=int, default=3)
+    ap.add_argument("--sizes", type=str, default=None, help="comma list of N")
+    ap.add_argument("--cycles", type=int, default=2)
+    ap.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
-    sizes = [500, 2200] if args.quick else [500, 2200, 10000]
-    cycles = 2 if args.quick else args.cycles
     params = sim.RestructureParams()
-    tb, tb_cpu = baseline()
-    print(
-        f"baseline (numpy brute-force pair distances, N = 2200): {tb * 1e3:.1f} ms wall, "
-        f"{tb_cpu * 1e3:.1f} ms CPU"
-    )
+    if args.one is not None:
+        print(json.dumps(bench(args.one, args.cycles, params)))
+        return
+    if args.sizes:
+        sizes = [int(s) for s in args.sizes.split(",")]
+    else:
+        sizes = [500, 2200] if args.quick else [500, 2200, 10000, 100000]
+    cycles = 2 if args.quick else args.cycles
     print(f"params: {params.to_json()}")
+    print(
+        "baseline b = numpy brute-force pair distances of 2200 points (best of 5, measured "
+        "in each size's own process); times per cycle, mean of "
+        f"{cycles} cycles after a warm-up cycle; one thread"
+    )
+    head = (
+        f"{'N':>7} {'cell':>6} {'s/cycle':>8} {'x b':>6} {'CPU x b':>8} {'dilation':>9} "
+        f"{'MC':>7} {'drop':>7} {'peak MB':>8} {'MC trials/s':>12} {'Phi':>6}"
+    )
+    print(head)
     rows = []
     for n in sizes:
-        r = bench(n, cycles, params)
+        out = subprocess.run(
+            [sys.executable, __file__, "--one", str(n), "--cycles", str(cycles)],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+        r = json.loads(out.strip().splitlines()[-1])
         rows.append(r)
         print(
-            f"N = {n:6d} (cell {r['side']:.1f}^2): {r['t_cycle']:.3f} s/cycle "
-            f"= {r['t_cycle'] / tb:.2f} x baseline (CPU {r['cpu_cycle']:.3f} s = "
-            f"{r['cpu_cycle'] / tb_cpu:.2f} x baseline CPU); dilation {r['t_dil']:.3f} s, "
-            f"MC {r['t_mc']:.3f} s, drop and roll {r['t_drop']:.3f} s; "
-            f"deposit {r['t_deposit']:.3f} s; rounds {r['rounds']}; unstable {r['unstable']}"
+            f"{n:7d} {r['side']:6.1f} {r['t_cycle']:8.3f} {r['t_cycle'] / r['baseline']:6.2f} "
+            f"{r['cpu_cycle'] / r['baseline_cpu']:8.2f} {r['t_dil']:9.3f} {r['t_mc']:7.3f} "
+            f"{r['t_drop']:7.3f} {r['peak_bytes'] / 1e6:8.0f} {r['mc_rate']:12.3g} "
+            f"{r['phi']:6.3f}",
+            flush=True,
         )
-    ns = np.array([r["n"] for r in rows], dtype=float)
-    for key, name in (("t_cycle", "wall"), ("cpu_cycle", "CPU")):
-        ts = np.array([r[key] for r in rows])
-        slope = np.polyfit(np.log(ns), np.log(ts), 1)[0]
-        print(f"fitted exponent of cost vs N ({name} time): {slope:.2f} (target 1)")
+    for r in rows:
+        print(
+            f"N = {r['n']}: baseline {r['baseline'] * 1e3:.0f} ms wall / "
+            f"{r['baseline_cpu'] * 1e3:.0f} ms CPU; deposit {r['t_deposit']:.2f} s; "
+            f"rounds {r['rounds']}; unstable {r['unstable']}"
+        )
+    if len(rows) >= 2:
+        ns = np.array([r["n"] for r in rows], dtype=float)
+        for key, name in (("t_cycle", "wall"), ("cpu_cycle", "CPU")):
+            ts = np.array([r[key] for r in rows])
+            slope = np.polyfit(np.log(ns), np.log(ts), 1)[0]
+            print(f"fitted exponent of cost vs N ({name} time): {slope:.2f} (target 1)")
 
 
 if __name__ == "__main__":

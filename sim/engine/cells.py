@@ -179,16 +179,28 @@ def wrap(pos, i, gf):
 
 
 @njit(cache=True, inline="always")
-def neighbour_cells(x0, x1, x2, gi, gf, out):
-    """The (up to) 27 cells around the point, periodic in x and y, clipped in z: writes
+def neighbour_cells(x0, x1, x2, gi, gf, out, reach):
+    """The cells around the point that can hold a sphere centre within ``reach`` of it
+    (at most the 27 of the 3 x 3 x 3 block, periodic in x and y, clipped in z): writes
     their indices into ``out[:27]`` in scan order (-x before +x, then -y before +y, then
-    -z before +z) and returns how many. Every sphere within ``min(wx, wy, wz)`` of the
-    point lies in one of them."""
+    -z before +z) and returns how many. A cell of the block is left out when the box
+    distance from the point to it exceeds ``reach`` (with a 1e-9 margin for round-off),
+    so the spheres found, and their order, are those of the full block scan. Every
+    sphere within ``min(wx, wy, wz)`` of the point lies in the block."""
     nx, ny, nz = gi[0], gi[1], gi[2]
     c = cell_index(x0, x1, x2, gi, gf)
     iz0 = c % nz
     iy0 = (c // nz) % ny
     ix0 = c // (nz * ny)
+    # distances from the point to the faces of its cell (lower and upper neighbours)
+    gxm = max(x0 - ix0 * gf[3], 0.0)
+    gxp = max((ix0 + 1) * gf[3] - x0, 0.0)
+    gym = max(x1 - iy0 * gf[4], 0.0)
+    gyp = max((iy0 + 1) * gf[4] - x1, 0.0)
+    gzm = max(x2 - (gf[2] + iz0 * gf[5]), 0.0)
+    gzp = max(gf[2] + (iz0 + 1) * gf[5] - x2, 0.0)
+    r = reach + 1e-9
+    r2 = r * r
     k = 0
     for ddx in range(-1, 2):
         ix = ix0 + ddx
@@ -196,15 +208,23 @@ def neighbour_cells(x0, x1, x2, gi, gf, out):
             ix += nx
         elif ix >= nx:
             ix -= nx
+        gx = gxm if ddx < 0 else (gxp if ddx > 0 else 0.0)
         for ddy in range(-1, 2):
             iy = iy0 + ddy
             if iy < 0:
                 iy += ny
             elif iy >= ny:
                 iy -= ny
+            gy = gym if ddy < 0 else (gyp if ddy > 0 else 0.0)
+            gxy = gx * gx + gy * gy
+            if gxy > r2:
+                continue
             for ddz in range(-1, 2):
                 iz = iz0 + ddz
                 if iz < 0 or iz >= nz:
+                    continue
+                gz = gzm if ddz < 0 else (gzp if ddz > 0 else 0.0)
+                if gxy + gz * gz > r2:
                     continue
                 out[k] = (ix * ny + iy) * nz + iz
                 k += 1
@@ -224,7 +244,7 @@ def gather(i, x0, x1, x2, pos, cl, rmax, ids, dvec, cells):
     ly = cl.gf[1]
     hx = 0.5 * lx
     hy = 0.5 * ly
-    nc = neighbour_cells(x0, x1, x2, cl.gi, cl.gf, cells)
+    nc = neighbour_cells(x0, x1, x2, cl.gi, cl.gf, cells, rmax)
     r2 = rmax * rmax
     cnt = 0
     cap = ids.shape[0]
@@ -256,7 +276,7 @@ def overlaps_any(i, x0, x1, x2, pos, cl, sigma2, cells):
     ly = cl.gf[1]
     hx = 0.5 * lx
     hy = 0.5 * ly
-    nc = neighbour_cells(x0, x1, x2, cl.gi, cl.gf, cells)
+    nc = neighbour_cells(x0, x1, x2, cl.gi, cl.gf, cells, math.sqrt(sigma2))
     for k in range(nc):
         j = cl.head[cells[k]]
         while j >= 0:
@@ -279,6 +299,7 @@ def worst_overlap(pos, cl, sigma2, cells):
     ly = cl.gf[1]
     hx = 0.5 * lx
     hy = 0.5 * ly
+    reach = math.sqrt(sigma2)
     bi = -1
     bj = -1
     best = sigma2
@@ -289,7 +310,7 @@ def worst_overlap(pos, cl, sigma2, cells):
         x0 = pos[i, 0]
         x1 = pos[i, 1]
         x2 = pos[i, 2]
-        nc = neighbour_cells(x0, x1, x2, cl.gi, cl.gf, cells)
+        nc = neighbour_cells(x0, x1, x2, cl.gi, cl.gf, cells, reach)
         for k in range(nc):
             j = cl.head[cells[k]]
             while j >= 0:

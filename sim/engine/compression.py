@@ -73,7 +73,7 @@ def _list_of(i, ref, rcl, is_mobile, nbl, nbc, d2buf, cells, rlist, symmetric):
     x0 = ref[i, 0]
     x1 = ref[i, 1]
     x2 = ref[i, 2]
-    nc = neighbour_cells(x0, x1, x2, rcl.gi, rcl.gf, cells)
+    nc = neighbour_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, rlist)
     cnt = 0
     for k in range(nc):
         j = rcl.head[cells[k]]
@@ -228,7 +228,7 @@ def _overlaps_by_reference(i, x, y, z, pos, ref, rcl, rescan2, cells):
     ly = rcl.gf[1]
     hx = 0.5 * lx
     hy = 0.5 * ly
-    nc = neighbour_cells(x, y, z, rcl.gi, rcl.gf, cells)
+    nc = neighbour_cells(x, y, z, rcl.gi, rcl.gf, cells, math.sqrt(rescan2))
     for k in range(nc):
         j = rcl.head[cells[k]]
         while j >= 0:

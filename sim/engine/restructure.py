@@ -316,6 +316,16 @@ def check_hard_spheres(
         )
 
 
+def _cell_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray) -> np.ndarray:
+    """Permutation sorting the spheres by their cell of the grid ``(gi, gf)`` (z
+    fastest, as the cells are numbered)."""
+    nx, ny, nz = (int(v) for v in gi)
+    ix = np.clip((pos[:, 0] / gf[3]).astype(np.int64), 0, nx - 1)
+    iy = np.clip((pos[:, 1] / gf[4]).astype(np.int64), 0, ny - 1)
+    iz = np.clip(np.floor((pos[:, 2] - gf[2]) / gf[5]).astype(np.int64), 0, nz - 1)
+    return np.argsort((ix * ny + iy) * nz + iz, kind="stable")
+
+
 def _check_size(n: int, pos: np.ndarray, lx: float, ly: float, p: RestructureParams) -> None:
     """Refuse (`SystemSizeError`) a cycle whose cell lists would not fit in memory: the
     dilated column is ``1 + A`` times higher and the MC grid has cells of side ~1."""
@@ -386,9 +396,15 @@ def restructure(
         if skin < 0.01:
             raise ValueError(f"restructure: box {lx} x {ly} too small (sides must be >= 3.15 d)")
         gi_mc, gf_mc = make_grid(lx, ly, zmin, zmc, 1.0 + skin + 1e-9)
+        # the MC runs on the spheres sorted by cell (neighbours close in memory); the
+        # same physical sphere is drawn for each trial, so the result is unchanged
+        perm = _cell_order(pos, gi_mc, gf_mc)
+        inv = np.empty_like(perm)
+        inv[perm] = np.arange(perm.size)
+        pos_mc = pos[perm]
         acc, tried, done, _builds = mc_compress(
-            pos,
-            mobile,
+            pos_mc,
+            inv[mobile],
             gi_mc,
             gf_mc,
             params.mc_delta,
@@ -399,6 +415,7 @@ def restructure(
             s_mc,
             skin,
         )
+        pos[perm] = pos_mc
         if acc < 0:
             raise RuntimeError("restructure: MC neighbour-list overflow")
     t2 = time.perf_counter()
