@@ -163,6 +163,26 @@ def build_cells(pos, present, gi, gf):
 
 
 @njit(cache=True)
+def build_cells_in_order(pos, order, gi, gf):
+    """A `CellList` holding every sphere, inserted in the order ``order`` (so that the
+    lists read as those `build_cells` makes for the spheres numbered by ``order``)."""
+    n = pos.shape[0]
+    cl = CellList(
+        gi,
+        gf,
+        -np.ones(gi[0] * gi[1] * gi[2], dtype=np.int64),
+        -np.ones(n, dtype=np.int64),
+        -np.ones(n, dtype=np.int64),
+        -np.ones(n, dtype=np.int64),
+    )
+    for k in range(order.shape[0]):
+        i = order[k]
+        c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], gi, gf)
+        cell_insert(i, c, cl)
+    return cl
+
+
+@njit(cache=True)
 def cell_update(i, pos, cl):
     """Move sphere i to the cell of its (wrapped) position if that changed."""
     c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], cl.gi, cl.gf)

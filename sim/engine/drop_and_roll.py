@@ -556,6 +556,7 @@ def collective_drop(
     is_base,
     stable,
     sup,
+    scan,
     cl,
     step,
     ctol,
@@ -569,7 +570,9 @@ def collective_drop(
     is unstable, or stable on a support that has moved since, takes ``turns_each`` turns
     (1: the collective rule, spheres moving together; large: each sphere run to rest one
     at a time). Returns the number of rounds. Unstable spheres left after ``max_rounds``
-    keep ``stable = False`` and ``sup = -1``."""
+    keep ``stable = False`` and ``sup = -1``. ``scan`` is the order in which spheres are
+    listed each round before the (stable) sort by height, which breaks ties of height;
+    the identity unless the spheres were renumbered for memory locality."""
     np.random.seed(seed)
     n = pos.shape[0]
     mcount = np.zeros(n, dtype=np.int64)
@@ -582,7 +585,8 @@ def collective_drop(
     rounds = 0
     for _r in range(max_rounds):
         na = 0
-        for i in range(n):
+        for o in range(n):
+            i = scan[o]
             if is_base[i]:
                 continue
             if not stable[i]:

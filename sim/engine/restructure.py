@@ -40,6 +40,7 @@ from ..packing import NO_SUPPORT, Packing
 from . import drop_and_roll as dr
 from .cells import (
     build_cells,
+    build_cells_in_order,
     cell_update,
     check_memory,
     grid_cells,
@@ -425,16 +426,25 @@ def restructure(
     zmax = float(pos[:, 2].max()) + 1.0
     step = _fit_step(params.drop_step, lx, ly, params.contact_tol, "restructure")
     gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + step + params.contact_tol + 1e-9)
-    cl = build_cells(pos, present, gi, gf)
-    stable = np.array(is_base)
-    sup = np.full((packing.n, 3), NO_SUPPORT, dtype=np.int64)
+    # the drop and roll also runs on the spheres sorted by cell; the cell lists are filled
+    # and the unstable spheres listed in the original order, so every turn sees the same
+    # neighbours in the same order and the result is unchanged
+    perm = _cell_order(pos, gi, gf)
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.size)
+    pos_d = pos[perm]
+    base_d = is_base[perm]
+    cl = build_cells_in_order(pos_d, inv, gi, gf)
+    stable_d = np.array(base_d)
+    sup_d = np.full((packing.n, 3), NO_SUPPORT, dtype=np.int64)
     counters = np.zeros(dr.N_COUNTERS, dtype=np.int64)
     turns_each = 1 if params.drop_order == "collective" else params.max_turns_each
     rounds = dr.collective_drop(
-        pos,
-        is_base,
-        stable,
-        sup,
+        pos_d,
+        base_d,
+        stable_d,
+        sup_d,
+        inv,
         cl,
         params.drop_step,
         params.contact_tol,
@@ -444,6 +454,11 @@ def restructure(
         s_drop,
         counters,
     )
+    pos[perm] = pos_d
+    stable = np.empty_like(stable_d)
+    stable[perm] = stable_d
+    sup = np.empty_like(sup_d)
+    sup[perm] = np.where(sup_d >= 0, perm[np.maximum(sup_d, 0)], sup_d)
     t3 = time.perf_counter()
     if counters[dr.C_OVERFLOW]:
         raise RuntimeError(
