@@ -1,8 +1,8 @@
-"""Benchmark of the bridge analysis (one 2200-sphere configuration
-in under 50 ms after warm-up).
+"""Benchmark of the bridge analysis (one 2200-sphere configuration in under 50 ms, one
+10^5-sphere configuration in under 2 s, after warm-up).
 
-Builds a restructured simulator packing of 2200 mobile spheres (deposit + a few
-restructuring cycles, fixed seeds), then times, after a warm-up call (numba compile):
+Builds a restructured simulator packing of ``--n`` mobile spheres (default 2200; deposit
++ ``--cycles`` restructuring cycles, fixed seeds), then times, after a warm-up call (numba compile):
 
 - `sim.find_bridges` (identification, base, unwrapping, main axis, b, end-to-end);
 - `sim.infer_supports` (triplets from contacts, as for a packing from another code);
@@ -10,7 +10,8 @@ restructuring cycles, fixed seeds), then times, after a warm-up call (numba comp
   points (periodic in x, y) and queried for all pairs within one diameter.
 
 Every time is the median of `--repeats` runs and is also given as a ratio to the
-baseline (the machine may be shared). Run: ``python benchmarks/bench_bridges.py``.
+baseline (the machine may be shared). Run: ``python benchmarks/bench_bridges.py``, or for
+10^5 spheres ``python benchmarks/bench_bridges.py --n 100000 --cycles 1 --repeats 3``.
 """
 
 from __future__ import annotations
@@ -86,8 +87,12 @@ def main() -> None:
     for name, t in rows:
         print(f"{name:45s} {1e3 * t:10.2f} {t / t_base:11.2f}")
     t_fb = rows[1][1]
-    verdict = "meets" if t_fb < 0.050 else "MISSES"
-    print(f"find_bridges at N = {p.n}: {1e3 * t_fb:.1f} ms, {verdict} the 50 ms target")
+    target = 2.0 if args.n >= 100_000 else 0.050
+    verdict = "meets" if t_fb < target else "MISSES"
+    print(
+        f"find_bridges at N = {p.n}: {1e3 * t_fb:.1f} ms, {verdict} the "
+        f"{1e3 * target:.0f} ms target"
+    )
 
 
 if __name__ == "__main__":

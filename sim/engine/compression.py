@@ -22,7 +22,13 @@ against every sphere: the result does not depend on ``skin``.
 
 References are at least ``1 - skin`` apart (each sphere is within ``skin / 2`` of its
 own), so a list holds at most ``((3 + skin) / (1 - skin))^3`` spheres
-(`list_capacity`) and never overflows for hard spheres.
+(`list_capacity`). The lists start with a smaller capacity (`MC_LIST_START`) and are
+reallocated (twice as long, rebuilt from the references) when one fills up.
+
+**Memory layout.** Each sphere's position and reference sit in one 64-byte row of a
+work array, and each list row starts with its length, so that a trial touches about one
+cache line per sphere involved (this matters for N ~ 10^5, whose arrays outgrow the
+caches); the arithmetic is that of plain position arrays.
 """
 
 # numba kernels draw from numba's own generator (legacy np.random API inside @njit), seeded
@@ -36,11 +42,25 @@ import math
 import numpy as np
 from numba import njit
 
-from .cells import build_cells, cell_update, min_image, neighbour_cells, wrap_coord
+from .cells import (
+    CellList,
+    cell_index,
+    cell_insert,
+    cell_remove,
+    min_image,
+    neighbour_cells,
+    wrap_coord,
+)
 
 #: Skin of the MC neighbour lists (in diameters; reduced in narrow boxes). The result
 #: does not depend on it; it balances list length against list updates.
 MC_SKIN = 0.4
+#: Initial capacity of a neighbour list (grown on demand up to `list_capacity`).
+MC_LIST_START = 47
+
+# columns of the work array W: position (0-2) and reference (3-5) of each sphere
+_X = 0
+_R = 3
 
 
 def list_capacity(skin: float) -> int:
@@ -49,39 +69,40 @@ def list_capacity(skin: float) -> int:
 
 
 @njit(cache=True)
-def _drop_from_list(k, i, nbl, nbc):
-    """Remove ``i`` from ``k``'s list (swap with the last entry)."""
-    m = nbc[k]
-    for b in range(m):
+def _drop_from_list(k, i, nbl):
+    """Remove ``i`` from ``k``'s list (``nbl[k, 0]`` entries from column 1; swap with
+    the last entry)."""
+    m = nbl[k, 0]
+    for b in range(1, m + 1):
         if nbl[k, b] == i:
-            nbl[k, b] = nbl[k, m - 1]
-            nbc[k] = m - 1
+            nbl[k, b] = nbl[k, m]
+            nbl[k, 0] = m - 1
             return
 
 
 @njit(cache=True)
-def _list_of(i, ref, rcl, is_mobile, nbl, nbc, d2buf, cells, rlist, symmetric):
-    """Rebuild sphere i's list (nearest first) from the reference positions: every j
-    with ``|ref_i - ref_j| < rlist``; with ``symmetric``, also append i to the lists of
-    its mobile neighbours. Returns False on overflow (only with overlapping spheres)."""
+def _list_of(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist, symmetric):
+    """Rebuild sphere i's list (nearest first) from the references: every j with
+    ``|ref_i - ref_j| < rlist``; with ``symmetric``, also append i to the lists of its
+    mobile neighbours. Returns False when a list is full (the caller grows them)."""
     lx = rcl.gf[0]
     ly = rcl.gf[1]
     hx = 0.5 * lx
     hy = 0.5 * ly
     r2 = rlist * rlist
-    cap = nbl.shape[1]
-    x0 = ref[i, 0]
-    x1 = ref[i, 1]
-    x2 = ref[i, 2]
+    cap = nbl.shape[1] - 1
+    x0 = W[i, _R]
+    x1 = W[i, _R + 1]
+    x2 = W[i, _R + 2]
     nc = neighbour_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, rlist)
     cnt = 0
     for k in range(nc):
         j = rcl.head[cells[k]]
         while j >= 0:
             if j != i:
-                dx = min_image(x0 - ref[j, 0], hx, lx)
-                dy = min_image(x1 - ref[j, 1], hy, ly)
-                dz = x2 - ref[j, 2]
+                dx = min_image(x0 - W[j, _R], hx, lx)
+                dy = min_image(x1 - W[j, _R + 1], hy, ly)
+                dz = x2 - W[j, _R + 2]
                 d2 = dx * dx + dy * dy + dz * dz
                 if d2 < r2:
                     if cnt >= cap:
@@ -89,40 +110,67 @@ def _list_of(i, ref, rcl, is_mobile, nbl, nbc, d2buf, cells, rlist, symmetric):
                     m = cnt
                     while m > 0 and d2buf[m - 1] > d2:
                         d2buf[m] = d2buf[m - 1]
-                        nbl[i, m] = nbl[i, m - 1]
+                        nbl[i, m + 1] = nbl[i, m]
                         m -= 1
                     d2buf[m] = d2
-                    nbl[i, m] = j
+                    nbl[i, m + 1] = j
                     cnt += 1
                     if symmetric and is_mobile[j]:
-                        if nbc[j] >= cap:
+                        mj = nbl[j, 0]
+                        if mj >= cap:
                             return False
-                        nbl[j, nbc[j]] = i
-                        nbc[j] += 1
+                        nbl[j, mj + 1] = i
+                        nbl[j, 0] = mj + 1
             j = rcl.nxt[j]
-    nbc[i] = cnt
+    nbl[i, 0] = cnt
     return True
 
 
 @njit(cache=True)
-def _rereference(i, pos, ref, rcl, is_mobile, nbl, nbc, d2buf, cells, rlist):
-    """Move sphere i's reference to its position and restore the list invariant."""
-    for b in range(nbc[i]):
-        k = nbl[i, b]
-        if is_mobile[k]:
-            _drop_from_list(k, i, nbl, nbc)
-    ref[i, 0] = pos[i, 0]
-    ref[i, 1] = pos[i, 1]
-    ref[i, 2] = pos[i, 2]
-    cell_update(i, ref, rcl)
-    return _list_of(i, ref, rcl, is_mobile, nbl, nbc, d2buf, cells, rlist, True)
+def _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
+    """Every mobile sphere's list from the references (the list invariant from scratch)."""
+    nbl[:, 0] = 0
+    for a in range(mobile.shape[0]):
+        if not _list_of(mobile[a], W, rcl, is_mobile, nbl, d2buf, cells, rlist, False):
+            return False
+    return True
 
 
 @njit(cache=True)
-def mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin):
+def _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+    """Move sphere i's reference to its position and restore the list invariant."""
+    for b in range(1, nbl[i, 0] + 1):
+        k = nbl[i, b]
+        if is_mobile[k]:
+            _drop_from_list(k, i, nbl)
+    W[i, _R] = W[i, _X]
+    W[i, _R + 1] = W[i, _X + 1]
+    W[i, _R + 2] = W[i, _X + 2]
+    c = cell_index(W[i, _R], W[i, _R + 1], W[i, _R + 2], rcl.gi, rcl.gf)
+    if c != rcl.cell[i]:
+        cell_remove(i, rcl)
+        cell_insert(i, c, rcl)
+    return _list_of(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist, True)
+
+
+@njit(cache=True)
+def _grown(nbl, n, bound):
+    """Lists twice as long (at most ``bound``), or an empty array when already at it."""
+    cap = nbl.shape[1] - 1
+    if cap >= bound:
+        return np.empty((0, 1), dtype=np.int32)
+    return np.empty((n, min(2 * cap + 1, bound) + 1), dtype=np.int32)
+
+
+@njit(cache=True)
+def mc_compress(
+    pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin, list_start=MC_LIST_START
+):
     """The Metropolis compression (module docstring) on the grid ``(gi, gf)`` (cell
-    sides ``>= 1 + skin``). Moves ``pos`` in place; returns ``(accepted, tried,
-    sweeps_done, rereferences)``, ``accepted = -1`` on a list overflow."""
+    sides ``>= 1 + skin``; lists of initial capacity ``list_start``). Moves ``pos`` in
+    place; returns ``(accepted, tried,
+    sweeps_done, rereferences)``, ``accepted = -1`` if a list outgrew its bound (only
+    possible with overlapping spheres)."""
     np.random.seed(seed)
     n = pos.shape[0]
     nm = mobile.shape[0]
@@ -130,19 +178,32 @@ def mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, ski
     ly = gf[1]
     hx = 0.5 * lx
     hy = 0.5 * ly
-    ref = pos.copy()
-    rcl = build_cells(ref, np.ones(n, dtype=np.bool_), gi, gf)
+    W = np.zeros((n, 8))
+    for k in range(n):
+        for d in range(3):
+            W[k, _X + d] = pos[k, d]
+            W[k, _R + d] = pos[k, d]
+    rcl = CellList(
+        gi,
+        gf,
+        -np.ones(gi[0] * gi[1] * gi[2], dtype=np.int64),
+        -np.ones(n, dtype=np.int64),
+        -np.ones(n, dtype=np.int64),
+        -np.ones(n, dtype=np.int64),
+    )
+    for k in range(n):
+        cell_insert(k, cell_index(W[k, _R], W[k, _R + 1], W[k, _R + 2], gi, gf), rcl)
     is_mobile = np.zeros(n, dtype=np.bool_)
     for a in range(nm):
         is_mobile[mobile[a]] = True
-    cap = int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
-    nbl = np.empty((n, cap), dtype=np.int32)
-    nbc = np.zeros(n, dtype=np.int64)
-    d2buf = np.empty(cap)
+    bound = int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
+    nbl = np.empty((n, max(1, min(list_start, bound)) + 1), dtype=np.int32)
+    d2buf = np.empty(bound + 1)
     cells = np.empty(27, dtype=np.int64)
     rlist = 1.0 + skin
-    for a in range(nm):
-        if not _list_of(mobile[a], ref, rcl, is_mobile, nbl, nbc, d2buf, cells, rlist, False):
+    while not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
+        nbl = _grown(nbl, n, bound)
+        if nbl.shape[0] == 0:
             return -1, 0, 0, 0
     half2 = 0.25 * skin * skin
     rescan2 = (1.0 + 0.5 * skin) ** 2
@@ -152,7 +213,7 @@ def mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, ski
     done = 0
     zsum = 0.0
     for a in range(nm):
-        zsum += pos[mobile[a], 2]
+        zsum += W[mobile[a], _X + 2]
     z_ref = zsum / max(nm, 1)
     for sw in range(sweeps):
         for _t in range(nm):
@@ -162,66 +223,75 @@ def mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, ski
             dz = delta * (np.random.random() - 0.5)
             u = np.random.random()
             tried += 1
-            z = pos[i, 2] + dz
+            z = W[i, _X + 2] + dz
             if z < 0.5:
                 continue
             if dz > 0.0 and u >= math.exp(-dz / temp):
                 continue
-            x = wrap_coord(pos[i, 0] + dx, lx)
-            y = wrap_coord(pos[i, 1] + dy, ly)
-            ex = min_image(x - ref[i, 0], hx, lx)
-            ey = min_image(y - ref[i, 1], hy, ly)
-            ez = z - ref[i, 2]
+            x = wrap_coord(W[i, _X] + dx, lx)
+            y = wrap_coord(W[i, _X + 1] + dy, ly)
+            ex = min_image(x - W[i, _R], hx, lx)
+            ey = min_image(y - W[i, _R + 1], hy, ly)
+            ez = z - W[i, _R + 2]
             e2 = ex * ex + ey * ey + ez * ez
             if e2 > half2 and (
-                pos[i, 0] != ref[i, 0] or pos[i, 1] != ref[i, 1] or pos[i, 2] != ref[i, 2]
+                W[i, _X] != W[i, _R] or W[i, _X + 1] != W[i, _R + 1] or W[i, _X + 2] != W[i, _R + 2]
             ):
-                if not _rereference(i, pos, ref, rcl, is_mobile, nbl, nbc, d2buf, cells, rlist):
-                    return -1, 0, 0, 0
+                if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+                    while not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
+                        nbl = _grown(nbl, n, bound)
+                        if nbl.shape[0] == 0:
+                            return -1, 0, 0, 0
                 rerefs += 1
-                ex = min_image(x - ref[i, 0], hx, lx)
-                ey = min_image(y - ref[i, 1], hy, ly)
-                ez = z - ref[i, 2]
+                ex = min_image(x - W[i, _R], hx, lx)
+                ey = min_image(y - W[i, _R + 1], hy, ly)
+                ez = z - W[i, _R + 2]
                 e2 = ex * ex + ey * ey + ez * ez
             hit = False
             if e2 > half2:
                 # a trial longer than skin / 2 (delta > skin / sqrt(3)): every sphere
                 # within 1 of it has its reference within 1 + skin / 2
-                hit = _overlaps_by_reference(i, x, y, z, pos, ref, rcl, rescan2, cells)
+                hit = _overlaps_by_reference(i, x, y, z, W, rcl, rescan2, cells)
             else:
-                for b in range(nbc[i]):
+                for b in range(1, nbl[i, 0] + 1):
                     j = nbl[i, b]
-                    qx = min_image(x - pos[j, 0], hx, lx)
-                    qy = min_image(y - pos[j, 1], hy, ly)
-                    qz = z - pos[j, 2]
+                    qx = min_image(x - W[j, _X], hx, lx)
+                    qy = min_image(y - W[j, _X + 1], hy, ly)
+                    qz = z - W[j, _X + 2]
                     if qx * qx + qy * qy + qz * qz < 1.0:
                         hit = True
                         break
             if hit:
                 continue
-            pos[i, 0] = x
-            pos[i, 1] = y
-            pos[i, 2] = z
+            W[i, _X] = x
+            W[i, _X + 1] = y
+            W[i, _X + 2] = z
             acc += 1
             if e2 > half2:
                 # keep every sphere within skin / 2 of its reference
-                if not _rereference(i, pos, ref, rcl, is_mobile, nbl, nbc, d2buf, cells, rlist):
-                    return -1, 0, 0, 0
+                if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+                    while not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
+                        nbl = _grown(nbl, n, bound)
+                        if nbl.shape[0] == 0:
+                            return -1, 0, 0, 0
                 rerefs += 1
         done = sw + 1
         if window > 0 and done % window == 0:
             zsum = 0.0
             for a in range(nm):
-                zsum += pos[mobile[a], 2]
+                zsum += W[mobile[a], _X + 2]
             zm = zsum / max(nm, 1)
             if z_ref - zm < tol:
                 break
             z_ref = zm
+    for k in range(n):
+        for d in range(3):
+            pos[k, d] = W[k, _X + d]
     return acc, tried, done, rerefs
 
 
 @njit(cache=True)
-def _overlaps_by_reference(i, x, y, z, pos, ref, rcl, rescan2, cells):
+def _overlaps_by_reference(i, x, y, z, W, rcl, rescan2, cells):
     """Whether a sphere j != i at its current position overlaps the point, scanning the
     spheres whose references lie within ``sqrt(rescan2)`` of it."""
     lx = rcl.gf[0]
@@ -233,13 +303,13 @@ def _overlaps_by_reference(i, x, y, z, pos, ref, rcl, rescan2, cells):
         j = rcl.head[cells[k]]
         while j >= 0:
             if j != i:
-                dx = min_image(x - ref[j, 0], hx, lx)
-                dy = min_image(y - ref[j, 1], hy, ly)
-                dz = z - ref[j, 2]
+                dx = min_image(x - W[j, _R], hx, lx)
+                dy = min_image(y - W[j, _R + 1], hy, ly)
+                dz = z - W[j, _R + 2]
                 if dx * dx + dy * dy + dz * dz < rescan2:
-                    qx = min_image(x - pos[j, 0], hx, lx)
-                    qy = min_image(y - pos[j, 1], hy, ly)
-                    qz = z - pos[j, 2]
+                    qx = min_image(x - W[j, _X], hx, lx)
+                    qy = min_image(y - W[j, _X + 1], hy, ly)
+                    qz = z - W[j, _X + 2]
                     if qx * qx + qy * qy + qz * qz < 1.0:
                         return True
             j = rcl.nxt[j]
