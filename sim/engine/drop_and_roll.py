@@ -58,6 +58,7 @@ from numba import njit
 from .cells import cell_index, cell_insert, cell_update, gather, min_image, wrap
 from .geometry import (
     FLOOR_ID,
+    arc_clear,
     arc_entering_root,
     cone_select,
     fall_entering_root,
@@ -454,6 +455,8 @@ def sphere_turn(i, pos, cl, step, ctol, crit, ws):
         cc = wx * wx + wy * wy + wz * wz + pp - 1.0
         aa = 2.0 * (wx * p_x + wy * p_y + wz * p_z)
         bb = 2.0 * (wx * q_x + wy * q_y + wz * q_z)
+        if arc_clear(aa, bb, cc, th_end):
+            continue
         th = arc_entering_root(aa, bb, cc, th_eps, th_end)
         if th < th_end:
             th_end = th

@@ -69,6 +69,25 @@ def arc_entering_root(a, b, c, th_eps, th_max):
     return np.inf
 
 
+@njit(cache=True, inline="always")
+def arc_clear(a, b, c, th_max):
+    """Whether ``f = a cos + b sin + c`` certainly has no downward crossing in
+    ``(0, th_max]``, so that `arc_entering_root` would return ``inf`` (a cheap test
+    that saves its atan2 and acos for the neighbours the arc moves away from).
+
+    With ``|f''| <= A = |(a, b)| <= a_up = |a| + |b|``, ``f >= g(theta) = f(0) +
+    b theta - a_up theta^2 / 2``, a concave bound. If ``f(0) >= 0`` and ``g(th_max) >
+    1e-6 a_up`` then ``f > 0`` on ``(0, th_max]``; ``f' >= b - A |theta| > 0`` on
+    ``(-b / A, 0]`` (``b > A th_max / 2`` follows), so the downward root lies at least
+    ``1e-6`` beyond ``th_max`` or ``th_max / 2`` before 0, far beyond the round-off of
+    the closed form (~1e-8 near a double root): the two tests always agree."""
+    f0 = a + c
+    if f0 < 0.0:
+        return False
+    a_up = abs(a) + abs(b)
+    return f0 + b * th_max - 0.5 * a_up * th_max * th_max > 1e-6 * a_up
+
+
 @njit(cache=True)
 def fall_entering_root(dx, dy, dz, t_eps, t_max):
     """First contact (distance 1) of a sphere falling by ``t`` along ``-z`` with a sphere
