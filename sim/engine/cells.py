@@ -198,7 +198,7 @@ def wrap(pos, i, gf):
     pos[i, 1] = wrap_coord(pos[i, 1], gf[1])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def neighbour_cells(x0, x1, x2, gi, gf, out, reach):
     """The cells around the point that can hold a sphere centre within ``reach`` of it
     (at most the 27 of the 3 x 3 x 3 block, periodic in x and y, clipped in z): writes

@@ -12,13 +12,20 @@ section 1).
    ``mc_delta``, is rejected on overlap with any sphere or the floor, and accepted with
    probability ``min(1, exp(-dz / T))``. Optional early stop (``mc_stop_window``): after
    each window of sweeps, stop if the mean mobile height fell by less than
-   ``mc_stop_tol``.
+   ``mc_stop_tol`` (`sim.engine.compression.mc_compress`).
 3. **Collective drop and roll** (`sim.engine.drop_and_roll.collective_drop`): rounds in order
    of increasing height; every unstable sphere takes one step of at most ``drop_step``
    along its path of steepest descent against the current positions of all others.
 
 All randomness comes from ``numpy.random.SeedSequence(seed)``: one child seed per
-stage, so a cycle is reproducible bit for bit.
+stage, so a cycle is reproducible bit for bit. Everything runs on one thread. The MC and
+the drop and roll work on the spheres renumbered by cell (for memory locality at large
+N); the draws, the neighbour orders and the float operations are those of the original
+numbering, so the result does not depend on it.
+
+The input must be a hard-sphere packing (`check_hard_spheres`: no overlap beyond 1e-9 d,
+no centre below the floor; `OverlapError` otherwise), and the cell lists must fit in
+memory (`sim.engine.cells.check_memory`; `SystemSizeError` otherwise).
 """
 
 # numba kernels draw from numba's own generator (legacy np.random API inside @njit), seeded
@@ -446,7 +453,7 @@ def restructure(
         sup_d,
         inv,
         cl,
-        params.drop_step,
+        step,
         params.contact_tol,
         _STABILITY[params.stability],
         params.max_rounds,
