@@ -110,6 +110,10 @@ class RestructureParams:
       unstable sphere, in height order, is run to rest before the next; a diagnostic
       variant).
     - `max_turns_each`: turn budget per sphere per round in ``"one_at_a_time"`` mode.
+    - `turns_per_round`: the collectivity of the ``"collective"`` drop and roll: turns
+      (steps of at most `drop_step`) each unstable sphere takes per round before the
+      next sphere moves (1, the default: the collective rule; larger k moves towards
+      ``"one_at_a_time"``, which runs each sphere to rest). Only for ``"collective"``.
     """
 
     amplitude: float = 0.3
@@ -126,6 +130,7 @@ class RestructureParams:
     stability: str = "triangle"
     drop_order: str = "collective"
     max_turns_each: int = 100000
+    turns_per_round: int = 1
 
     def __post_init__(self) -> None:
         def num(name: str, lo: float, strict: bool) -> None:
@@ -160,6 +165,7 @@ class RestructureParams:
         num("contact_tol", 0.0, False)
         integer("max_rounds", 1)
         integer("max_turns_each", 1)
+        integer("turns_per_round", 1)
         if self.mc_delta > 1.0:
             raise ValueError(f"RestructureParams.mc_delta must be <= 1, got {self.mc_delta}")
         if self.drop_step > 1.0:
@@ -177,6 +183,12 @@ class RestructureParams:
             raise ValueError(
                 f"RestructureParams.drop_order must be one of {_DROP_ORDERS}, "
                 f"got {self.drop_order!r}"
+            )
+        if self.turns_per_round != 1 and self.drop_order != "collective":
+            raise ValueError(
+                "RestructureParams.turns_per_round applies to drop_order='collective' only "
+                f"('one_at_a_time' runs each sphere to rest), got {self.turns_per_round} "
+                f"with drop_order={self.drop_order!r}"
             )
 
     @property
@@ -445,7 +457,10 @@ def restructure(
     stable_d = np.array(base_d)
     sup_d = np.full((packing.n, 3), NO_SUPPORT, dtype=np.int64)
     counters = np.zeros(dr.N_COUNTERS, dtype=np.int64)
-    turns_each = 1 if params.drop_order == "collective" else params.max_turns_each
+    if params.drop_order == "collective":
+        turns_each = params.turns_per_round
+    else:
+        turns_each = params.max_turns_each
     rounds = dr.collective_drop(
         pos_d,
         base_d,

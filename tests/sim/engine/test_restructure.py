@@ -68,6 +68,21 @@ def test_one_at_a_time_makes_fewer_bridges(dep):
     assert sim.mutual_fraction(q) < sim.mutual_fraction(c) - 0.1
 
 
+def test_collectivity_turns_per_round(dep):
+    """k turns per unstable sphere per round: k = 1 is the default (same packing bit for
+    bit), k = 4 is a different, valid drop and roll with fewer rounds (each round moves
+    every unstable sphere up to 4 steps)."""
+    base = sim.RestructureParams(mc_sweeps=20)
+    p1, i1 = sim.restructure(dep, base, seed=3, return_info=True)
+    q1 = sim.restructure(dep, sim.RestructureParams(mc_sweeps=20, turns_per_round=1), seed=3)
+    assert p1.equals(q1)
+    k4 = sim.RestructureParams(mc_sweeps=20, turns_per_round=4)
+    p4, i4 = sim.restructure(dep, k4, seed=3, return_info=True, check=True)
+    assert not np.array_equal(p4.points, p1.points)
+    assert i4.rounds < i1.rounds
+    assert sim.RestructureParams.from_dict(k4.to_dict()) == k4
+
+
 def test_restructure_reproducible_bit_for_bit(dep):
     pr = sim.RestructureParams(amplitude=0.2, mc_sweeps=50)
     a = sim.restructure(dep, pr, seed=123)
@@ -98,6 +113,8 @@ def test_params_roundtrip_and_validation():
         (dict(stability="x"), "stability"),
         (dict(drop_order="x"), "drop_order"),
         (dict(drop_step=2.0), "drop_step"),
+        (dict(turns_per_round=0), "turns_per_round"),
+        (dict(turns_per_round=2, drop_order="one_at_a_time"), "turns_per_round"),
     ]:
         with pytest.raises(ValueError, match=match):
             sim.RestructureParams(**bad)
