@@ -30,10 +30,11 @@ import numpy as np
 from numba import njit
 
 #: Estimated bytes per grid cell (the ``head`` entry) and per sphere (positions, the
-#: linked lists and the per-sphere work arrays of the kernels), used to refuse systems
-#: whose cell lists would not fit in memory before allocating them.
+#: linked lists and the per-sphere work arrays of the kernels, the packings returned;
+#: measured ~730 B per sphere at N = 10^5), used to refuse systems whose cell lists
+#: would not fit in memory before allocating them.
 BYTES_PER_CELL = 8
-BYTES_PER_SPHERE = 512
+BYTES_PER_SPHERE = 1024
 
 
 class CellList(NamedTuple):
