@@ -95,7 +95,7 @@ def test_check_packing_detects_violations(dep):
 
 
 def test_deposit_refuses_what_cannot_fit_in_memory():
-    """10^9 spheres need ~1.5 TB for positions and cell lists: refused before any
+    """10^9 spheres need ~1 TB for positions, cell lists and work arrays: refused before any
     allocation with a message saying why."""
     with pytest.raises(sim.SystemSizeError, match="GB") as exc:
         sim.deposit(10**9, lx=10.0, ly=10.0, seed=0)
