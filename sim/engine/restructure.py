@@ -12,13 +12,20 @@ section 1).
    ``mc_delta``, is rejected on overlap with any sphere or the floor, and accepted with
    probability ``min(1, exp(-dz / T))``. Optional early stop (``mc_stop_window``): after
    each window of sweeps, stop if the mean mobile height fell by less than
-   ``mc_stop_tol``.
+   ``mc_stop_tol`` (`sim.engine.compression.mc_compress`).
 3. **Collective drop and roll** (`sim.engine.drop_and_roll.collective_drop`): rounds in order
    of increasing height; every unstable sphere takes one step of at most ``drop_step``
    along its path of steepest descent against the current positions of all others.
 
 All randomness comes from ``numpy.random.SeedSequence(seed)``: one child seed per
-stage, so a cycle is reproducible bit for bit.
+stage, so a cycle is reproducible bit for bit. Everything runs on one thread. The MC and
+the drop and roll work on the spheres renumbered by cell (for memory locality at large
+N); the draws, the neighbour orders and the float operations are those of the original
+numbering, so the result does not depend on it.
+
+The input must be a hard-sphere packing (`check_hard_spheres`: no overlap beyond 1e-9 d,
+no centre below the floor; `OverlapError` otherwise), and the cell lists must fit in
+memory (`sim.engine.cells.check_memory`; `SystemSizeError` otherwise).
 """
 
 # numba kernels draw from numba's own generator (legacy np.random API inside @njit), seeded
@@ -40,16 +47,16 @@ from ..packing import NO_SUPPORT, Packing
 from . import drop_and_roll as dr
 from .cells import (
     build_cells,
+    build_cells_in_order,
     cell_update,
     check_memory,
-    gather,
     grid_cells,
     make_grid,
-    min_image,
     overlaps_any,
     worst_overlap,
     wrap_coord,
 )
+from .compression import MC_SKIN, mc_compress
 from .invariants import OverlapError, check_packing
 
 __all__ = ["RestructureParams", "CycleInfo", "restructure", "check_hard_spheres"]
@@ -103,6 +110,10 @@ class RestructureParams:
       unstable sphere, in height order, is run to rest before the next; a diagnostic
       variant).
     - `max_turns_each`: turn budget per sphere per round in ``"one_at_a_time"`` mode.
+    - `turns_per_round`: the collectivity of the ``"collective"`` drop and roll: turns
+      (steps of at most `drop_step`) each unstable sphere takes per round before the
+      next sphere moves (1, the default: the collective rule; larger k moves towards
+      ``"one_at_a_time"``, which runs each sphere to rest). Only for ``"collective"``.
     """
 
     amplitude: float = 0.3
@@ -119,6 +130,7 @@ class RestructureParams:
     stability: str = "triangle"
     drop_order: str = "collective"
     max_turns_each: int = 100000
+    turns_per_round: int = 1
 
     def __post_init__(self) -> None:
         def num(name: str, lo: float, strict: bool) -> None:
@@ -153,6 +165,7 @@ class RestructureParams:
         num("contact_tol", 0.0, False)
         integer("max_rounds", 1)
         integer("max_turns_each", 1)
+        integer("turns_per_round", 1)
         if self.mc_delta > 1.0:
             raise ValueError(f"RestructureParams.mc_delta must be <= 1, got {self.mc_delta}")
         if self.drop_step > 1.0:
@@ -170,6 +183,12 @@ class RestructureParams:
             raise ValueError(
                 f"RestructureParams.drop_order must be one of {_DROP_ORDERS}, "
                 f"got {self.drop_order!r}"
+            )
+        if self.turns_per_round != 1 and self.drop_order != "collective":
+            raise ValueError(
+                "RestructureParams.turns_per_round applies to drop_order='collective' only "
+                f"('one_at_a_time' runs each sphere to rest), got {self.turns_per_round} "
+                f"with drop_order={self.drop_order!r}"
             )
 
     @property
@@ -259,107 +278,6 @@ def _horizontal_moves(pos, order, cl, h, shrinks, seed):
     return acc
 
 
-MC_SKIN = 0.8  # Verlet skin of the MC neighbour lists (reduced in narrow boxes)
-MC_NB_CAP = 128
-
-
-@njit(cache=True)
-def _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, rlist):
-    n = pos.shape[0]
-    present = np.ones(n, dtype=np.bool_)
-    cl = build_cells(pos, present, gi, gf)
-    dvec = np.empty((MC_NB_CAP, 3))
-    cells = np.empty(27, dtype=np.int64)
-    for k in range(n):
-        ref[k, 0] = pos[k, 0]
-        ref[k, 1] = pos[k, 1]
-        ref[k, 2] = pos[k, 2]
-    for a in range(mobile.shape[0]):
-        i = mobile[a]
-        c = gather(i, pos[i, 0], pos[i, 1], pos[i, 2], pos, cl, rlist, nbl[i], dvec, cells)
-        if c < 0:
-            return False
-        nbc[i] = c
-    return True
-
-
-@njit(cache=True)
-def _mc_compress(pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin):
-    """Metropolis compression with Verlet lists of radius ``1 + skin`` (grid cells
-    ``gi, gf`` of side ``>= 1 + skin``), rebuilt whenever a trial position is more than
-    ``skin / 2`` from its sphere's position at the last build; every sphere within 1
-    of a trial position is then in the list, so the overlap test is exact (and the result
-    identical to a cell-list test)."""
-    np.random.seed(seed)
-    n = pos.shape[0]
-    nm = mobile.shape[0]
-    lx = gf[0]
-    ly = gf[1]
-    hx = 0.5 * lx
-    hy = 0.5 * ly
-    ref = np.empty((n, 3))
-    nbl = np.empty((n, MC_NB_CAP), dtype=np.int64)
-    nbc = np.zeros(n, dtype=np.int64)
-    half2 = (0.5 * skin) ** 2
-    if not _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, 1.0 + skin):
-        return -1, 0, 0, 0
-    builds = 1
-    acc = 0
-    tried = 0
-    done = 0
-    zsum = 0.0
-    for a in range(nm):
-        zsum += pos[mobile[a], 2]
-    z_ref = zsum / max(nm, 1)
-    for sw in range(sweeps):
-        for _t in range(nm):
-            i = mobile[np.random.randint(0, nm)]
-            dx = delta * (np.random.random() - 0.5)
-            dy = delta * (np.random.random() - 0.5)
-            dz = delta * (np.random.random() - 0.5)
-            u = np.random.random()
-            tried += 1
-            z = pos[i, 2] + dz
-            if z < 0.5:
-                continue
-            if dz > 0.0 and u >= math.exp(-dz / temp):
-                continue
-            x = wrap_coord(pos[i, 0] + dx, lx)
-            y = wrap_coord(pos[i, 1] + dy, ly)
-            ex = min_image(x - ref[i, 0], hx, lx)
-            ey = min_image(y - ref[i, 1], hy, ly)
-            ez = z - ref[i, 2]
-            if ex * ex + ey * ey + ez * ez > half2:
-                if not _mc_build(pos, mobile, ref, nbl, nbc, gi, gf, 1.0 + skin):
-                    return -1, 0, 0, 0
-                builds += 1
-            hit = False
-            for b in range(nbc[i]):
-                j = nbl[i, b]
-                qx = min_image(x - pos[j, 0], hx, lx)
-                qy = min_image(y - pos[j, 1], hy, ly)
-                qz = z - pos[j, 2]
-                if qx * qx + qy * qy + qz * qz < 1.0:
-                    hit = True
-                    break
-            if hit:
-                continue
-            pos[i, 0] = x
-            pos[i, 1] = y
-            pos[i, 2] = z
-            acc += 1
-        done = sw + 1
-        if window > 0 and done % window == 0:
-            zsum = 0.0
-            for a in range(nm):
-                zsum += pos[mobile[a], 2]
-            zm = zsum / max(nm, 1)
-            if z_ref - zm < tol:
-                break
-            z_ref = zm
-    return acc, tried, done, builds
-
-
 def _seeds(seed: Any, k: int) -> list[int]:
     """``k`` independent 32-bit seeds from ``seed`` (an int, a sequence of ints, or a
     `numpy.random.SeedSequence`, which is copied, not advanced)."""
@@ -416,6 +334,16 @@ def check_hard_spheres(
             f"the worst, spheres {i} and {j}, are {d:.6g} d apart (overlap {1.0 - d:.6g} d). "
             "Restructuring needs a hard-sphere packing (no overlaps)"
         )
+
+
+def _cell_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray) -> np.ndarray:
+    """Permutation sorting the spheres by their cell of the grid ``(gi, gf)`` (z
+    fastest, as the cells are numbered)."""
+    nx, ny, nz = (int(v) for v in gi)
+    ix = np.clip((pos[:, 0] / gf[3]).astype(np.int64), 0, nx - 1)
+    iy = np.clip((pos[:, 1] / gf[4]).astype(np.int64), 0, ny - 1)
+    iz = np.clip(np.floor((pos[:, 2] - gf[2]) / gf[5]).astype(np.int64), 0, nz - 1)
+    return np.argsort((ix * ny + iy) * nz + iz, kind="stable")
 
 
 def _check_size(n: int, pos: np.ndarray, lx: float, ly: float, p: RestructureParams) -> None:
@@ -488,9 +416,15 @@ def restructure(
         if skin < 0.01:
             raise ValueError(f"restructure: box {lx} x {ly} too small (sides must be >= 3.15 d)")
         gi_mc, gf_mc = make_grid(lx, ly, zmin, zmc, 1.0 + skin + 1e-9)
-        acc, tried, done, _builds = _mc_compress(
-            pos,
-            mobile,
+        # the MC runs on the spheres sorted by cell (neighbours close in memory); the
+        # same physical sphere is drawn for each trial, so the result is unchanged
+        perm = _cell_order(pos, gi_mc, gf_mc)
+        inv = np.empty_like(perm)
+        inv[perm] = np.arange(perm.size)
+        pos_mc = pos[perm]
+        acc, tried, done, _builds = mc_compress(
+            pos_mc,
+            inv[mobile],
             gi_mc,
             gf_mc,
             params.mc_delta,
@@ -501,6 +435,7 @@ def restructure(
             s_mc,
             skin,
         )
+        pos[perm] = pos_mc
         if acc < 0:
             raise RuntimeError("restructure: MC neighbour-list overflow")
     t2 = time.perf_counter()
@@ -510,18 +445,30 @@ def restructure(
     zmax = float(pos[:, 2].max()) + 1.0
     step = _fit_step(params.drop_step, lx, ly, params.contact_tol, "restructure")
     gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + step + params.contact_tol + 1e-9)
-    cl = build_cells(pos, present, gi, gf)
-    stable = np.array(is_base)
-    sup = np.full((packing.n, 3), NO_SUPPORT, dtype=np.int64)
+    # the drop and roll also runs on the spheres sorted by cell; the cell lists are filled
+    # and the unstable spheres listed in the original order, so every turn sees the same
+    # neighbours in the same order and the result is unchanged
+    perm = _cell_order(pos, gi, gf)
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.size)
+    pos_d = pos[perm]
+    base_d = is_base[perm]
+    cl = build_cells_in_order(pos_d, inv, gi, gf)
+    stable_d = np.array(base_d)
+    sup_d = np.full((packing.n, 3), NO_SUPPORT, dtype=np.int64)
     counters = np.zeros(dr.N_COUNTERS, dtype=np.int64)
-    turns_each = 1 if params.drop_order == "collective" else params.max_turns_each
+    if params.drop_order == "collective":
+        turns_each = params.turns_per_round
+    else:
+        turns_each = params.max_turns_each
     rounds = dr.collective_drop(
-        pos,
-        is_base,
-        stable,
-        sup,
+        pos_d,
+        base_d,
+        stable_d,
+        sup_d,
+        inv,
         cl,
-        params.drop_step,
+        step,
         params.contact_tol,
         _STABILITY[params.stability],
         params.max_rounds,
@@ -529,6 +476,11 @@ def restructure(
         s_drop,
         counters,
     )
+    pos[perm] = pos_d
+    stable = np.empty_like(stable_d)
+    stable[perm] = stable_d
+    sup = np.empty_like(sup_d)
+    sup[perm] = np.where(sup_d >= 0, perm[np.maximum(sup_d, 0)], sup_d)
     t3 = time.perf_counter()
     if counters[dr.C_OVERFLOW]:
         raise RuntimeError(
