@@ -268,7 +268,7 @@ def test_tiny_study_end_to_end_and_resume(tmp_path):
     assert main(["study", str(changed), "--out", str(out), "--resume", "--no-progress"]) == 2
 
 
-@pytest.mark.parametrize("name", ["screening", "finalists"])
+@pytest.mark.parametrize("name", ["screening", "finalists", "collectivity"])
 def test_committed_specs_are_valid(name, monkeypatch):
     """The SPEC templates under paper/study/specs parse (DEM availability aside: their
     DEM sources are checked against LAMMPS only when run)."""
@@ -284,6 +284,9 @@ def test_committed_specs_are_valid(name, monkeypatch):
     if name == "screening":
         assert len(spec.cells()) >= 24
         assert all(s.n >= 1000 for s in spec.sources if hasattr(s, "n"))
+    elif name == "collectivity":  # turns_per_round k from the collective rule upwards
+        ks = sorted(dict(s.params).get("turns_per_round", 1) for s in sims)
+        assert ks[0] == 1 and len(set(ks)) == len(ks) >= 4
     else:
         assert all(s.n == 2200 and s.configs == 100 for s in sims)
         assert set(spec.phis) == {0.56, 0.58}
