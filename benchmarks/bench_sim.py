@@ -5,7 +5,9 @@ For N = 500, 2200, 10^4 and 10^5 mobile spheres (cell side scaled so the deposit
 stays ~20 d, as a chain at fixed geometry would): seconds per cycle (wall and CPU), the
 split between dilation, MC compression and drop and roll, the peak resident memory of
 the process, and the MC throughput (hard-sphere trial moves per CPU second, measured
-on the restructured packing, whose bulk volume fraction is printed), plus the fitted
+on the restructured packing, whose bulk volume fraction is printed, and on the deposit,
+Phi ~ 0.58, with the inline xoshiro256** stream and with numba's Mersenne Twister of
+earlier versions, `sim.engine.compression.GENERATORS`), plus the fitted
 exponent of cost against N. Every size runs in a fresh process (so that its peak memory
 is its own) which also measures the baseline: one numpy brute-force pass of all N^2
 minimum-image pair distances of N = 2200 points (counting contacts), best of 5. The
@@ -51,8 +53,11 @@ def baseline(n: int = 2200, repeats: int = 5) -> tuple[float, float]:
     return best, best_cpu
 
 
-def mc_throughput(p: sim.Packing, params: sim.RestructureParams, sweeps: int) -> float:
-    """Trial moves per CPU second of the MC kernel on the packing ``p`` as it is."""
+def mc_throughput(
+    p: sim.Packing, params: sim.RestructureParams, sweeps: int, generator: str | None = None
+) -> float:
+    """Trial moves per CPU second of the MC kernel on the packing ``p`` as it is (with
+    the random stream ``generator``, default the one `sim.restructure` uses)."""
     comp = importlib.import_module("sim.engine.compression")
     from sim.engine.cells import make_grid
 
@@ -68,7 +73,8 @@ def mc_throughput(p: sim.Packing, params: sim.RestructureParams, sweeps: int) ->
 
     def run(q: np.ndarray, k: int) -> tuple[int, int, int, int]:
         return comp.mc_compress(
-            q, mobile, gi, gf, params.mc_delta, params.mc_temperature, k, 0, 0.0, 1, skin
+            q, mobile, gi, gf, params.mc_delta, params.mc_temperature, k, 0, 0.0, 1, skin,
+            generator=generator,
         )
 
     run(pos.copy(), 1)  # compile / cache load
@@ -86,6 +92,12 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
     t0 = time.perf_counter()
     p = sim.deposit(n, lx=side, ly=side, seed=seed)
     t_dep = time.perf_counter() - t0
+    mc_sw = max(10, min(300, 660000 // max(n, 1)))
+    # MC throughput on the deposit (bulk Phi ~ 0.58), with the inline xoshiro256** stream
+    # and with numba's Mersenne Twister of earlier versions
+    phi_dep = float(sim.volume_fraction(p))
+    rate_dep = mc_throughput(p, params, mc_sw)
+    rate_dep_mt = mc_throughput(p, params, mc_sw, generator="mt19937")
     p = sim.restructure(p, params, seed=[seed, 0])  # warm-up (and numba compile)
     tot = cpu = dil = mc = drop = 0.0
     unstable = []
@@ -102,7 +114,7 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
         unstable.append(info.n_unstable)
         rounds.append(info.rounds)
     k = float(cycles)
-    mc_rate = mc_throughput(p, params, sweeps=max(10, min(300, 660000 // max(n, 1))))
+    mc_rate = mc_throughput(p, params, mc_sw)
     # peak memory of the simulation, before the baseline's N^2 arrays
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     tb, tb_cpu = baseline()
@@ -121,6 +133,9 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
         rounds=rounds,
         phi=float(sim.volume_fraction(p)),
         mc_rate=mc_rate,
+        phi_deposit=phi_dep,
+        mc_rate_deposit=rate_dep,
+        mc_rate_deposit_mt=rate_dep_mt,
         peak_bytes=peak,
     )
 
@@ -173,7 +188,9 @@ def main() -> None:
         print(
             f"N = {r['n']}: baseline {r['baseline'] * 1e3:.0f} ms wall / "
             f"{r['baseline_cpu'] * 1e3:.0f} ms CPU; deposit {r['t_deposit']:.2f} s; "
-            f"rounds {r['rounds']}; unstable {r['unstable']}"
+            f"rounds {r['rounds']}; unstable {r['unstable']}; MC on the deposit (Phi "
+            f"{r['phi_deposit']:.3f}): {r['mc_rate_deposit']:.3g} trial moves / CPU s "
+            f"(Mersenne Twister stream: {r['mc_rate_deposit_mt']:.3g})"
         )
     if len(rows) >= 2:
         ns = np.array([r["n"] for r in rows], dtype=float)

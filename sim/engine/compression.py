@@ -25,6 +25,15 @@ own), so a list holds at most ``((3 + skin) / (1 - skin))^3`` spheres
 (`list_capacity`). The lists start with a smaller capacity (`MC_LIST_START`) and are
 reallocated (twice as long, rebuilt from the references) when one fills up.
 
+**Random stream.** Each trial draws the sphere, then its three displacements, then
+(only for a rise, ``dz > 0``) the Metropolis uniform, from an xoshiro256** stream
+seeded from the stage's seed through a `numpy.random.SeedSequence`
+(`sim.engine.streams`), inline in the kernel: a few ns per trial instead of ~55 ns
+through numba's global Mersenne Twister, the stream of earlier versions (still
+selectable, `GENERATORS`). The chain is the same in law (same proposal, same
+acceptance rule); the numbers differ. One thread: the stream does not depend on the
+thread count.
+
 **Memory layout.** Each sphere's position and reference sit in one 64-byte row of a
 work array, and each list row starts with its length, so that a trial touches about one
 cache line per sphere involved (this matters for N ~ 10^5, whose arrays outgrow the
@@ -51,12 +60,16 @@ from .cells import (
     neighbour_cells,
     wrap_coord,
 )
+from .streams import below, stream_state, uniform
 
 #: Skin of the MC neighbour lists (in diameters; reduced in narrow boxes). The result
 #: does not depend on it; it balances list length against list updates.
 MC_SKIN = 0.4
 #: Initial capacity of a neighbour list (grown on demand up to `list_capacity`).
 MC_LIST_START = 47
+#: The MC's random streams (`mc_compress`), and the one `sim.restructure` uses.
+GENERATORS = ("xoshiro256**", "mt19937")
+MC_GENERATOR = "xoshiro256**"
 
 # columns of the work array W: position (0-2) and reference (3-5) of each sphere
 _X = 0
@@ -162,16 +175,53 @@ def _grown(nbl, n, bound):
     return np.empty((n, min(2 * cap + 1, bound) + 1), dtype=np.int32)
 
 
-@njit(cache=True)
 def mc_compress(
-    pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin, list_start=MC_LIST_START
-):
+    pos: np.ndarray,
+    mobile: np.ndarray,
+    gi: np.ndarray,
+    gf: np.ndarray,
+    delta: float,
+    temp: float,
+    sweeps: int,
+    window: int,
+    tol: float,
+    seed: int,
+    skin: float,
+    list_start: int = MC_LIST_START,
+    *,
+    generator: str | None = None,
+) -> tuple[int, int, int, int]:
     """The Metropolis compression (module docstring) on the grid ``(gi, gf)`` (cell
     sides ``>= 1 + skin``; lists of initial capacity ``list_start``). Moves ``pos`` in
-    place; returns ``(accepted, tried,
-    sweeps_done, rereferences)``, ``accepted = -1`` if a list outgrew its bound (only
-    possible with overlapping spheres)."""
-    np.random.seed(seed)
+    place; returns ``(accepted, tried, sweeps_done, rereferences)``, ``accepted = -1`` if
+    a list outgrew its bound (only possible with overlapping spheres).
+
+    ``generator`` (default `MC_GENERATOR`): ``"xoshiro256**"``, the stream
+    `sim.engine.streams.stream_state` ``(seed)`` drawn inline (the sphere by
+    `streams.below`, then the three displacements, then, only for a rise ``dz > 0``,
+    the Metropolis uniform); or ``"mt19937"``, numba's global Mersenne Twister seeded
+    with ``seed`` (sphere, three displacements and the uniform for every trial), the
+    stream of earlier versions, kept for the comparison of the two chains. Both draw
+    the same move distribution and acceptance rule: the chains agree in law."""
+    gen = MC_GENERATOR if generator is None else generator
+    if gen not in GENERATORS:
+        raise ValueError(f"mc_compress: generator must be one of {GENERATORS}, got {gen!r}")
+    if mobile.shape[0] >= 2**32:
+        raise ValueError("mc_compress: at most 2^32 - 1 mobile spheres")
+    legacy = gen == "mt19937"
+    state = stream_state(0 if legacy else seed)
+    args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, state, legacy)
+    return _mc_kernel(*args, skin, list_start)
+
+
+@njit(cache=True)
+def _mc_kernel(
+    pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, state, legacy, skin, list_start
+):
+    """`mc_compress` (``legacy``: numba's global generator seeded with ``seed``; else the
+    xoshiro256** stream with state ``state``, advanced in place)."""
+    if legacy:
+        np.random.seed(seed)
     n = pos.shape[0]
     nm = mobile.shape[0]
     lx = gf[0]
@@ -217,17 +267,27 @@ def mc_compress(
     z_ref = zsum / max(nm, 1)
     for sw in range(sweeps):
         for _t in range(nm):
-            i = mobile[np.random.randint(0, nm)]
-            dx = delta * (np.random.random() - 0.5)
-            dy = delta * (np.random.random() - 0.5)
-            dz = delta * (np.random.random() - 0.5)
-            u = np.random.random()
+            if legacy:
+                i = mobile[np.random.randint(0, nm)]
+                dx = delta * (np.random.random() - 0.5)
+                dy = delta * (np.random.random() - 0.5)
+                dz = delta * (np.random.random() - 0.5)
+                u = np.random.random()
+            else:
+                i = mobile[below(state, nm)]
+                dx = delta * (uniform(state) - 0.5)
+                dy = delta * (uniform(state) - 0.5)
+                dz = delta * (uniform(state) - 0.5)
+                u = 0.0
             tried += 1
             z = W[i, _X + 2] + dz
             if z < 0.5:
                 continue
-            if dz > 0.0 and u >= math.exp(-dz / temp):
-                continue
+            if dz > 0.0:
+                if not legacy:
+                    u = uniform(state)
+                if u >= math.exp(-dz / temp):
+                    continue
             x = wrap_coord(W[i, _X] + dx, lx)
             y = wrap_coord(W[i, _X + 1] + dy, ly)
             ex = min_image(x - W[i, _R], hx, lx)

@@ -18,7 +18,10 @@ section 1).
    along its path of steepest descent against the current positions of all others.
 
 All randomness comes from ``numpy.random.SeedSequence(seed)``: one child seed per
-stage, so a cycle is reproducible bit for bit. Everything runs on one thread. The MC and
+stage, so a cycle is reproducible bit for bit (the MC draws from an inline
+xoshiro256** stream seeded from its child, `sim.engine.streams`; the dilation and the
+drop and roll from numba's generator). Everything runs on one thread, so the streams do
+not depend on the thread count. The MC and
 the drop and roll work on the spheres renumbered by cell (for memory locality at large
 N); the draws, the neighbour orders and the float operations are those of the original
 numbering, so the result does not depend on it.

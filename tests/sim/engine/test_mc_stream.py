@@ -1,0 +1,118 @@
+"""The MC compression's random stream (sim.engine.streams, sim.engine.compression):
+xoshiro256** drawn inline, against numba's Mersenne Twister of earlier versions."""
+
+import importlib
+
+import numpy as np
+import pytest
+from numba import njit
+
+import sim
+from sim.engine import streams
+
+comp = importlib.import_module("sim.engine.compression")
+
+_M64 = (1 << 64) - 1
+
+
+def _rotl(x, k):
+    return ((x << k) | (x >> (64 - k))) & _M64
+
+
+def _reference_xoshiro(s):
+    """xoshiro256** in Python integers (Blackman & Vigna's reference C, line by line)."""
+    out = (_rotl((s[1] * 5) & _M64, 7) * 9) & _M64
+    t = (s[1] << 17) & _M64
+    s[2] ^= s[0]
+    s[3] ^= s[1]
+    s[1] ^= s[2]
+    s[0] ^= s[3]
+    s[2] ^= t
+    s[3] = _rotl(s[3], 45)
+    return out
+
+
+def test_stream_is_xoshiro256starstar():
+    s = streams.stream_state(12345)
+    ref = [int(x) for x in s]
+    got = [int(streams.next_u64(s)) for _ in range(200)]
+    assert got == [_reference_xoshiro(ref) for _ in range(200)]
+    assert np.array_equal(streams.stream_state(12345), streams.stream_state(12345))
+    ss = np.random.SeedSequence(7)
+    assert np.array_equal(streams.stream_state(ss), streams.stream_state(ss))  # not advanced
+    assert not np.array_equal(streams.stream_state(1), streams.stream_state(2))
+
+
+@njit
+def _draw(s, n, k):
+    c = np.zeros(n, dtype=np.int64)
+    u = np.empty(k)
+    for a in range(k):
+        c[streams.below(s, n)] += 1
+        u[a] = streams.uniform(s)
+    return c, u
+
+
+def test_below_and_uniform_are_uniform():
+    """700000 draws of `below(7)`: chi-square with 6 degrees of freedom below its 1 %
+    point 16.81; uniforms in [0, 1) with mean 1/2 within 4 standard errors
+    (sqrt(1/12 / k))."""
+    k = 700_000
+    c, u = _draw(streams.stream_state(1), 7, k)
+    assert c.sum() == k
+    e = k / 7
+    assert ((c - e) ** 2 / e).sum() < 16.81
+    assert u.min() >= 0.0 and u.max() < 1.0
+    assert abs(u.mean() - 0.5) < 4 * np.sqrt(1 / 12 / k)
+
+
+def test_generator_is_validated():
+    pos = np.zeros((1, 3))
+    with pytest.raises(ValueError, match="generator"):
+        comp.mc_compress(
+            pos, np.zeros(1, np.int64), np.ones(3, np.int64), np.ones(3), 0.1, 0.02, 1, 0,
+            0.0, 1, 0.4, generator="pcg",
+        )
+
+
+def _chain(seed, cycles, burn):
+    p = sim.deposit(1000, lx=6.7, ly=6.7, seed=11)
+    pr = sim.RestructureParams()
+    obs = []
+    for c in range(burn + cycles):
+        p, info = sim.restructure(p, pr, seed=[seed, c], return_info=True)
+        assert info.n_unstable == 0
+        if c >= burn:
+            obs.append((sim.coordination(p), sim.volume_fraction(p), sim.mutual_fraction(p)))
+    return np.array(obs)
+
+
+def _block_stats(x, nblocks):
+    b = x[: len(x) // nblocks * nblocks].reshape(nblocks, -1, x.shape[1]).mean(axis=1)
+    return b.mean(axis=0), b.std(axis=0, ddof=1) / np.sqrt(nblocks)
+
+
+@pytest.mark.slow
+def test_new_stream_gives_the_same_steady_state(monkeypatch):
+    """Two N = 1000 chains (default cycle, 6.7 x 6.7 d cell, independent seeds), one with
+    the xoshiro256** MC stream and one with the Mersenne Twister stream of earlier
+    versions; 20 cycles of burn-in, then 160 cycles in 16 blocks of 10 (checked: at least
+    twice the integrated autocorrelation time of each series). Two-sample z test on the
+    block means of Z, bulk Phi and fraction in mutual pairs, at 1 % family-wise
+    (Bonferroni over the three: |z| < 2.94 each). Measured (z): Z 4.6018 +- 0.0019 vs
+    4.5994 +- 0.0030 (0.68), Phi 0.53069 +- 0.00031 vs 0.53079 +- 0.00019 (-0.25), mutual
+    fraction 0.8367 +- 0.0010 vs 0.8346 +- 0.0009 (1.48); the test resolves shifts of
+    ~0.01 in Z, ~0.001 in Phi, ~0.004 in the mutual fraction."""
+    burn, cycles, nblocks = 20, 160, 16
+    new = _chain(1, cycles, burn)
+    monkeypatch.setattr(comp, "MC_GENERATOR", "mt19937")
+    old = _chain(2, cycles, burn)
+    for series in (new, old):
+        for k in range(3):
+            assert 2 * sim.autocorrelation_time(series[:, k]) <= cycles // nblocks
+    m_new, se_new = _block_stats(new, nblocks)
+    m_old, se_old = _block_stats(old, nblocks)
+    z = (m_new - m_old) / np.sqrt(se_new**2 + se_old**2)
+    msg = f"new {m_new} +- {se_new}, old {m_old} +- {se_old}, z {z}"
+    print(msg)
+    assert np.all(np.abs(z) < 2.94), msg
