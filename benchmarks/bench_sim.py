@@ -73,7 +73,17 @@ def mc_throughput(
 
     def run(q: np.ndarray, k: int) -> tuple[int, int, int, int]:
         return comp.mc_compress(
-            q, mobile, gi, gf, params.mc_delta, params.mc_temperature, k, 0, 0.0, 1, skin,
+            q,
+            mobile,
+            gi,
+            gf,
+            params.mc_delta,
+            params.mc_temperature,
+            k,
+            0,
+            0.0,
+            1,
+            skin,
             generator=generator,
         )
 
@@ -145,9 +155,20 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="N = 500, 2200 only, 2 cycles")
     ap.add_argument("--sizes", type=str, default=None, help="comma list of N")
     ap.add_argument("--cycles", type=int, default=2)
+    ap.add_argument(
+        "--mc-generator",
+        default=None,
+        help="the MC compression's random stream in the cycles (sim.engine.compression."
+        "GENERATORS; default the one sim.restructure uses), to compare streams",
+    )
     ap.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     params = sim.RestructureParams()
+    comp = importlib.import_module("sim.engine.compression")
+    if args.mc_generator is not None:
+        if args.mc_generator not in comp.GENERATORS:
+            ap.error(f"--mc-generator must be one of {comp.GENERATORS}")
+        comp.MC_GENERATOR = args.mc_generator
     if args.one is not None:
         print(json.dumps(bench(args.one, args.cycles, params)))
         return
@@ -156,7 +177,7 @@ def main() -> None:
     else:
         sizes = [500, 2200] if args.quick else [500, 2200, 10000, 100000]
     cycles = 2 if args.quick else args.cycles
-    print(f"params: {params.to_json()}")
+    print(f"params: {params.to_json()}; MC stream {comp.MC_GENERATOR}")
     print(
         "baseline b = numpy brute-force pair distances of 2200 points (best of 5, measured "
         "in each size's own process); times per cycle, mean of "
@@ -170,7 +191,8 @@ def main() -> None:
     rows = []
     for n in sizes:
         out = subprocess.run(
-            [sys.executable, __file__, "--one", str(n), "--cycles", str(cycles)],
+            [sys.executable, __file__, "--one", str(n), "--cycles", str(cycles)]
+            + ([] if args.mc_generator is None else ["--mc-generator", args.mc_generator]),
             check=True,
             capture_output=True,
             text=True,

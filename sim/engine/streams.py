@@ -64,7 +64,6 @@ def next_u64(s):
     return result
 
 
-
 @njit(cache=True, inline="always")
 def uniform(s):
     """A double uniform on [0, 1) (multiples of 2^-53)."""

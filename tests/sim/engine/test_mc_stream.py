@@ -70,8 +70,18 @@ def test_generator_is_validated():
     pos = np.zeros((1, 3))
     with pytest.raises(ValueError, match="generator"):
         comp.mc_compress(
-            pos, np.zeros(1, np.int64), np.ones(3, np.int64), np.ones(3), 0.1, 0.02, 1, 0,
-            0.0, 1, 0.4, generator="pcg",
+            pos,
+            np.zeros(1, np.int64),
+            np.ones(3, np.int64),
+            np.ones(3),
+            0.1,
+            0.02,
+            1,
+            0,
+            0.0,
+            1,
+            0.4,
+            generator="pcg",
         )
 
 
