@@ -106,7 +106,7 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
     # MC throughput on the deposit (bulk Phi ~ 0.58), with the inline xoshiro256** stream
     # and with numba's Mersenne Twister of earlier versions
     phi_dep = float(sim.volume_fraction(p))
-    rate_dep = mc_throughput(p, params, mc_sw)
+    rate_dep = mc_throughput(p, params, mc_sw, generator="xoshiro256**")
     rate_dep_mt = mc_throughput(p, params, mc_sw, generator="mt19937")
     p = sim.restructure(p, params, seed=[seed, 0])  # warm-up (and numba compile)
     tot = cpu = dil = mc = drop = 0.0
@@ -212,7 +212,7 @@ def main() -> None:
             f"{r['baseline_cpu'] * 1e3:.0f} ms CPU; deposit {r['t_deposit']:.2f} s; "
             f"rounds {r['rounds']}; unstable {r['unstable']}; MC on the deposit (Phi "
             f"{r['phi_deposit']:.3f}): {r['mc_rate_deposit']:.3g} trial moves / CPU s "
-            f"(Mersenne Twister stream: {r['mc_rate_deposit_mt']:.3g})"
+            f"(xoshiro256**), {r['mc_rate_deposit_mt']:.3g} (Mersenne Twister)"
         )
     if len(rows) >= 2:
         ns = np.array([r["n"] for r in rows], dtype=float)
