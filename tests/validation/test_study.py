@@ -414,3 +414,13 @@ def test_packing_files_source(tmp_path):
     (tmp_path / "pack2" / "contacts.dump").unlink()
     with pytest.raises(SpecError, match=r"source\[0\]\.packings\[1\].*contacts.dump: no such file"):
         load_spec(spec)
+
+
+def test_analysis_list_overrides_take_names_and_are_validated():
+    d = _base()
+    d["convention"][1]["analysis"] = {"theta_alternatives": ["raw", "central"]}
+    conv = parse_spec(d).convention("lowest")
+    assert dict(conv.analysis)["theta_alternatives"] == ("raw", "central")
+    d["convention"][1]["analysis"] = {"theta_alternatives": ["bogus"]}
+    with pytest.raises(SpecError, match=r"theta_alternatives.*raw_half"):
+        parse_spec(d)

@@ -220,8 +220,12 @@ def _analysis_overrides(v: Any, path: str) -> tuple[tuple[str, Any], ...]:
         elif isinstance(default, float):
             x = _float(x, p, -math.inf)
         elif isinstance(default, tuple):
-            if not isinstance(x, list) or not all(isinstance(e, int) for e in x):
-                raise SpecError(p, f"expected a list of integers, got {x!r}")
+            # a list of sizes or of names (e.g. theta_alternatives); AnalysisOptions
+            # validates the members below
+            if not isinstance(x, list) or not all(
+                isinstance(e, (int, str)) and not isinstance(e, bool) for e in x
+            ):
+                raise SpecError(p, f"expected a list of integers or names, got {x!r}")
             x = tuple(x)
         items.append((k, x))
     try:
