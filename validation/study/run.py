@@ -56,18 +56,10 @@ from .spec import (
     StudySpec,
     phi_label,
 )
+from .table import PAPER_QUANTITIES
 
-#: quantities written for every cell (the first nine are the paper's table)
-QUANTITIES = (
-    "p",
-    "tau",
-    "nu_lin",
-    "nu_all",
-    "sigma_eq2",
-    "a",
-    "Z",
-    "fraction_in_bridges",
-    "linear_fraction",
+#: quantities written for every cell: the paper's table, then the diagnostics
+QUANTITIES = PAPER_QUANTITIES + (
     "phi",
     "p_mle",
     "tau_mle",
