@@ -118,8 +118,9 @@ class Quantity:
                 return pn.paper
         raise KeyError(f"{self.label}: no paper number {key!r}")
 
-    def plot(self, analysis: Analysis, axes: Any) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError(f"{self.label} draws no figure")
+    def plot(self, analysis: Analysis, axes: Any) -> None:
+        """Draw the figure; quantities with a figure override this (a table row has none)."""
+        raise TypeError(f"{self.label} is a table quantity: it draws no figure")
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.label!r})"
