@@ -44,6 +44,27 @@ def _band(ax: Any, q: str, spec: StudySpec) -> None:
         ax.axhline(t.value, color="tab:green", ls="--", lw=1, label="paper")
 
 
+def _robust_range(values: list[float], q: str) -> tuple[float, float]:
+    """The y range of a panel: the data's interquartile range widened by 3 IQR on each side
+    (Tukey's far-out fences), and the paper's value, so that one poor fit (sigma_eq^2 = 100
+    beside 0.1) does not flatten every other reading; values beyond are drawn as arrows."""
+    import numpy as np
+
+    t = next((t for t in PAPER_TABLE if t.key == q), None)
+    v = np.asarray([x for x in values if math.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return (0.0, 1.0) if t is None else (t.value * 0.5, t.value * 1.5)
+    q1, q3 = np.percentile(v, [25, 75])
+    iqr = max(q3 - q1, 1e-3 * max(abs(q1), abs(q3), 1e-12))
+    inside = v[(v >= q1 - 3 * iqr) & (v <= q3 + 3 * iqr)]
+    lo, hi = float(inside.min()), float(inside.max())
+    if t is not None:
+        lo, hi = min(lo, t.value), max(hi, t.value)
+    if hi - lo < 1e-12:
+        lo, hi = lo - 0.5, hi + 0.5
+    return lo, hi
+
+
 def _save(fig: Any, out: Path, stem: str) -> list[Path]:
     files = []
     for f in FORMATS:
@@ -65,13 +86,18 @@ def _quantities_figure(spec: StudySpec, table: Any, out: Path) -> list[Path]:
     ]
     if not readings:
         return []
-    labels = [f"{s}\n{c}" for s, c in readings]
+    labels = [f"{s} / {c}" for s, c in readings]
     phis = sorted({p for p in table["phi"].unique() if p not in (POOLED,)})
     colours = {p: plt.cm.viridis(i / max(1, len(phis) - 1)) for i, p in enumerate(phis)}
     nq = len(PAPER_QUANTITIES)
-    ncol = 3
-    nrow = math.ceil(nq / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 2.9 * nrow), squeeze=False)
+    # one wide panel per quantity, readings along a shared x axis (labels once, at the bottom)
+    fig, axes = plt.subplots(
+        nq,
+        1,
+        figsize=(max(8.0, 0.3 * len(readings) + 2.0), 1.9 * nq + 1.5),
+        sharex=True,
+        squeeze=False,
+    )
     width = 0.5
     multi = {
         (s, c)
@@ -80,6 +106,7 @@ def _quantities_figure(spec: StudySpec, table: Any, out: Path) -> list[Path]:
     }
     for ax, q in zip(axes.ravel(), PAPER_QUANTITIES, strict=False):
         sub = table[table["quantity"] == q]
+        points = []  # (x, value, stderr, style)
         for i, (s, c) in enumerate(readings):
             g = sub[(sub["source"] == s) & (sub["convention"] == c)]
             for r in g.itertuples(index=False):
@@ -94,14 +121,25 @@ def _quantities_figure(spec: StudySpec, table: Any, out: Path) -> list[Path]:
                     kw = {"color": colours[r.phi], "marker": "o", "ms": 3.5}
                 if math.isfinite(r.value):
                     se = r.stderr if math.isfinite(r.stderr) else 0.0
-                    ax.errorbar([x], [r.value], yerr=[se], ls="none", capsize=2, **kw)
+                    points.append((x, float(r.value), float(se), kw))
+        lo, hi = _robust_range([p[1] for p in points], q)
+        off = 0
+        for x, v, se, kw in points:
+            if lo <= v <= hi:
+                ax.errorbar([x], [v], yerr=[se], ls="none", capsize=2, **kw)
+            else:  # a value far outside the others (a poor fit): an arrow at the edge
+                off += 1
+                edge = hi if v > hi else lo
+                ax.plot([x], [edge], marker="^" if v > hi else "v", color=kw["color"], ms=6)
+        if points:
+            ax.set_ylim(lo - 0.04 * (hi - lo), hi + 0.04 * (hi - lo))
         _band(ax, q, spec)
-        ax.set_title(q, fontsize=10)
-        ax.set_xticks(range(len(readings)))
-        ax.set_xticklabels(labels, rotation=90, fontsize=6)
+        title = q if not off else f"{q} ({off} off scale: arrows)"
+        ax.set_title(title, fontsize=9, loc="left")
         ax.set_xlim(-0.6, len(readings) - 0.4)
-    for ax in axes.ravel()[nq:]:
-        ax.axis("off")
+        ax.grid(axis="x", color="0.9", lw=0.5)
+    axes[-1, 0].set_xticks(range(len(readings)))
+    axes[-1, 0].set_xticklabels(labels, rotation=90, fontsize=7)
     handles = [plt.Line2D([], [], color="k", marker="s", ls="none", label="pooled")]
     handles += [
         plt.Line2D(
@@ -114,12 +152,17 @@ def _quantities_figure(spec: StudySpec, table: Any, out: Path) -> list[Path]:
         )
         for p in phis
     ]
-    fig.suptitle(f"study {spec.name}: the paper's quantities under each reading", fontsize=11)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    h = fig.get_figheight()
+    fig.suptitle(
+        f"study {spec.name}: the paper's quantities under each reading",
+        fontsize=11,
+        y=1 - 0.12 / h,
+    )
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.75 / h))
     fig.legend(
         handles=handles,
         loc="upper center",
-        bbox_to_anchor=(0.5, 0.975),
+        bbox_to_anchor=(0.5, 1 - 0.4 / h),
         ncol=len(handles),
         fontsize=8,
         frameon=False,
