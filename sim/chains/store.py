@@ -56,6 +56,7 @@ import hashlib
 import json
 import os
 import tempfile
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, overload
@@ -192,6 +193,28 @@ def run_lock(path: str | os.PathLike[str]) -> Iterator[Path]:
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(lock)
+        os.close(fd)
+
+
+_CONCURRENT_READ_TRIES = 5
+
+
+def writer_pid(path: str | os.PathLike[str]) -> str | None:
+    """The pid recorded in the lock of run file `path` while another process holds that
+    lock (a chain writing the file), else None. Takes no lock and creates nothing."""
+    lock = lock_path(path)
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return os.read(fd, 32).decode(errors="replace").strip() or "?"
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
         os.close(fd)
 
 
@@ -702,6 +725,34 @@ class Run(Sequence[Packing]):
     def __init__(self, path: str | os.PathLike[str], *, verify: bool = True) -> None:
         path = Path(path)
         self.path = path
+        # A chain may be writing the file while it is read (readers take no lock): its
+        # checkpoint slot then moves under the reader, and a check can fail although
+        # nothing is damaged. Such a failure is retried while another process holds the
+        # run's lock, and named as a concurrent write if it persists.
+        for attempt in range(_CONCURRENT_READ_TRIES):
+            try:
+                phi, z, nu, cyc, n = self._load(path, verify)
+                break
+            except RunFileError as exc:
+                holder = writer_pid(path)
+                if holder is None:
+                    raise
+                if attempt == _CONCURRENT_READ_TRIES - 1:
+                    raise RunFileError(
+                        f"{exc} -- but {path} is being written right now (process {holder} "
+                        f"holds its lock {lock_path(path)}): the chain moved on while the file "
+                        "was read. Read it again, or with verify=False, or after the chain stops"
+                    ) from None
+                time.sleep(0.05 * (attempt + 1))
+        self.phi = np.array(phi, dtype=np.float64)
+        self.Z = np.array(z, dtype=np.float64)
+        self.n_unstable = np.array(nu, dtype=np.int64)
+        self.cycles = np.array(cyc, dtype=np.int64)
+        self._n = n
+
+    def _load(
+        self, path: Path, verify: bool
+    ) -> tuple[list[float], list[float], list[int], list[int], int]:
         with _open_h5(path, "r") as fh, _reading(path, "the run file"):
             _check_format(fh, path)
             self.commit = _json_attr(fh, "commit", path)
@@ -729,16 +780,14 @@ class Run(Sequence[Packing]):
             self.verified = bool(self._checksums and verify)
             if self.verified:
                 _verify_header_and_series(fh, self.commit, self.series, path)
-                for k in range(n):
-                    _read_config(fh, k, path, verify=True)
+                # the checkpoint first: a concurrent writer rewrites it every cycle, while
+                # committed configurations never change
                 _read_slot(
                     fh, self.commit["state_slot"], self.commit["state_cycle"], path, verify=True
                 )
-        self.phi = np.array(phi, dtype=np.float64)
-        self.Z = np.array(z, dtype=np.float64)
-        self.n_unstable = np.array(nu, dtype=np.int64)
-        self.cycles = np.array(cyc, dtype=np.int64)
-        self._n = n
+                for k in range(n):
+                    _read_config(fh, k, path, verify=True)
+        return phi, z, nu, cyc, n
 
     @property
     def spec(self) -> ChainSpec | None:
