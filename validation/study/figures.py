@@ -247,12 +247,18 @@ def _knob_figure(spec: StudySpec, table: Any, out: Path, knob: str, groups: dict
         _band(ax, q, spec)
         ax.set_xlabel(knob)
         ax.set_title(q, fontsize=10)
-        if (
-            knob in ("mc_sweeps",)
+        knob_xs = [x for pts in groups.values() for _, x in pts]
+        if (  # knobs that are scanned by factors (sweeps, turns per round): a log axis
+            knob in ("mc_sweeps", "turns_per_round", "max_turns_each")
             and ax.has_data()
-            and all(x > 0 for pts in groups.values() for _, x in pts)
+            and all(x > 0 for x in knob_xs)
+            and max(knob_xs) >= 10 * min(knob_xs)
         ):
             ax.set_xscale("log")
+            ticks = sorted(set(knob_xs))
+            ax.set_xticks(ticks)
+            ax.set_xticklabels([f"{x:g}" for x in ticks])
+            ax.minorticks_off()
         if none_x:  # the finite values where they are, "none" (no limit) at the right
             xs = sorted({x for pts in groups.values() for _, x in pts})
             ax.set_xticks(xs)
