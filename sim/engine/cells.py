@@ -144,11 +144,9 @@ def cell_remove(i, cl):
 
 
 @njit(cache=True)
-def build_cells(pos, present, gi, gf):
-    """A `CellList` on the grid ``(gi, gf)`` holding the spheres ``i`` where
-    ``present[i]``."""
-    n = pos.shape[0]
-    cl = CellList(
+def empty_cells(n, gi, gf):
+    """An empty `CellList` for ``n`` spheres on the grid ``(gi, gf)``."""
+    return CellList(
         gi,
         gf,
         -np.ones(gi[0] * gi[1] * gi[2], dtype=np.int64),
@@ -156,6 +154,14 @@ def build_cells(pos, present, gi, gf):
         -np.ones(n, dtype=np.int64),
         -np.ones(n, dtype=np.int64),
     )
+
+
+@njit(cache=True)
+def build_cells(pos, present, gi, gf):
+    """A `CellList` on the grid ``(gi, gf)`` holding the spheres ``i`` where
+    ``present[i]``."""
+    n = pos.shape[0]
+    cl = empty_cells(n, gi, gf)
     for i in range(n):
         if present[i]:
             c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], gi, gf)
@@ -168,14 +174,7 @@ def build_cells_in_order(pos, order, gi, gf):
     """A `CellList` holding every sphere, inserted in the order ``order`` (so that the
     lists read as those `build_cells` makes for the spheres numbered by ``order``)."""
     n = pos.shape[0]
-    cl = CellList(
-        gi,
-        gf,
-        -np.ones(gi[0] * gi[1] * gi[2], dtype=np.int64),
-        -np.ones(n, dtype=np.int64),
-        -np.ones(n, dtype=np.int64),
-        -np.ones(n, dtype=np.int64),
-    )
+    cl = empty_cells(n, gi, gf)
     for k in range(order.shape[0]):
         i = order[k]
         c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], gi, gf)

@@ -52,10 +52,10 @@ import numpy as np
 from numba import njit
 
 from .cells import (
-    CellList,
     cell_index,
     cell_insert,
     cell_remove,
+    empty_cells,
     min_image,
     neighbour_cells,
     wrap_coord,
@@ -233,14 +233,7 @@ def _mc_kernel(
         for d in range(3):
             W[k, _X + d] = pos[k, d]
             W[k, _R + d] = pos[k, d]
-    rcl = CellList(
-        gi,
-        gf,
-        -np.ones(gi[0] * gi[1] * gi[2], dtype=np.int64),
-        -np.ones(n, dtype=np.int64),
-        -np.ones(n, dtype=np.int64),
-        -np.ones(n, dtype=np.int64),
-    )
+    rcl = empty_cells(n, gi, gf)
     for k in range(n):
         cell_insert(k, cell_index(W[k, _R], W[k, _R + 1], W[k, _R + 2], gi, gf), rcl)
     is_mobile = np.zeros(n, dtype=np.bool_)
