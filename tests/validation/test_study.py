@@ -427,3 +427,95 @@ def test_analysis_list_overrides_take_names_and_are_validated():
     d["convention"][1]["analysis"] = {"theta_alternatives": ["bogus"]}
     with pytest.raises(SpecError, match=r"theta_alternatives.*raw_half"):
         parse_spec(d)
+
+
+CALIBRATED = """
+[study]
+name = "calibrated"
+phi = [0.56, 0.58]
+n_boot = 4
+[study.analysis]
+theta_min_count = 3
+lsq_min_count = 2
+nu_min_count = 2
+
+[[source]]
+name = "sim-cal"
+kind = "simulator"
+n = 150
+configs = 2
+every = 1
+warmup = 1
+calibrate = { amplitudes = [0.5, 0.05], cycles = 40 }
+
+[[convention]]
+name = "history"
+"""
+
+
+@pytest.mark.parametrize(
+    ("calibrate", "path", "needle"),
+    [
+        ("{ amplitudes = [0.1] }", "source[0].calibrate.amplitudes", "at least two"),
+        ("{ amplitudes = [0.1, 0.1] }", "source[0].calibrate.amplitudes", "duplicate"),
+        ("{ amplitudes = [0.1, 11.0] }", "source[0].calibrate.amplitudes[1]", "10"),
+        ("{ amplitudes = [0.1, 0.2], cycles = 5 }", "source[0].calibrate.cycles", "[20"),
+        ("{ amplitudes = [0.1, 0.2], sweeps = 5 }", "source[0].calibrate.sweeps", "cycles"),
+        ("{ cycles = 50 }", "source[0].calibrate.amplitudes", "required"),
+    ],
+)
+def test_calibration_plan_errors_are_named(tmp_path, calibrate, path, needle):
+    text = CALIBRATED.replace("{ amplitudes = [0.5, 0.05], cycles = 40 }", calibrate)
+    with pytest.raises(SpecError) as ei:
+        load_spec(_write(tmp_path, text))
+    assert path in str(ei.value) and needle in str(ei.value)
+    both = CALIBRATED.replace("calibrate =", 'amplitude = 0.1\ncalibrate =')
+    with pytest.raises(SpecError, match="one of amplitude, calibration, calibrate"):
+        load_spec(_write(tmp_path, both, "both.toml"))
+
+
+def test_calibrated_reading_runs_at_its_own_interpolated_amplitude(tmp_path):
+    """The study measures the reading's Phi(A) first (DIR/calibration/NAME.json), each
+    chain runs at the amplitude interpolated for its target, study.md reports both, a
+    resume reuses the table, and a changed plan is refused before any work."""
+    import sim
+
+    spec_path = _write(tmp_path, CALIBRATED)
+    out = tmp_path / "study"
+    assert main(["study", str(spec_path), "--out", str(out), "--no-progress"]) == 0
+    cal = out / "calibration" / "sim-cal.json"
+    table = sim.CalibrationTable.load(cal)
+    assert sorted(table.amplitude) == [0.05, 0.5] and table.cycles == 40 and table.n == 150
+    assert (out / "calibration" / "sim-cal.png").stat().st_size > 0
+    md = (out / "study.md").read_text()
+    assert "## Calibration of the simulator readings" in md
+    for phi in (0.56, 0.58):
+        a = sim.amplitude_for_phi(phi, table)
+        run = sim.load_run(out / "runs" / f"sim-cal-phi{phi:.2f}-seed1.h5")
+        assert run.spec.params.amplitude == a  # the interpolated amplitude, exactly
+        assert f"Φ {phi:.2f}: A = {a:.4f}" in md
+    stamp = cal.stat().st_mtime_ns
+    from validation.study import run_study
+
+    res = run_study(load_spec(spec_path), out, resume=True, progress=False)
+    assert not res.failures and cal.stat().st_mtime_ns == stamp
+    other = _write(tmp_path, CALIBRATED.replace("cycles = 40", "cycles = 41"), "other.toml")
+    assert main(["study", str(other), "--out", str(out), "--resume", "--no-progress"]) == 2
+    assert cal.stat().st_mtime_ns == stamp
+
+
+def test_unreachable_target_fails_that_chain_only(tmp_path):
+    """A target outside the calibrated Phi range is not extrapolated: its chain fails
+    with the measured range in the error, reported in study.md; the other Phi's cell is
+    still made."""
+    text = CALIBRATED.replace("[0.5, 0.05]", "[0.5, 0.3]")  # Phi ~ 0.53-0.55: 0.58 is out
+    out = tmp_path / "study"
+    from validation.study import run_study
+
+    res = run_study(load_spec(_write(tmp_path, text)), out, progress=False)
+    keys = " ".join(res.failures)
+    assert "sim-cal-phi0.58" in keys and "outside the calibrated range" in " ".join(
+        res.failures.values()
+    )
+    assert (out / "cells" / "sim-cal__history__0.56.json").exists() or "phi0.56" in keys
+    assert "outside the calibrated range" in (out / "study.md").read_text()

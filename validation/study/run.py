@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from .calibration import calibration_path, needs_calibration, run_calibration, stored_table
 from .spec import (
     MEASURED,
     POOLED,
@@ -143,6 +144,7 @@ class PackingJob:
     seed: int
     path: str
     phi: float | None = None
+    calibration: str | None = None
 
     @property
     def label(self) -> str:
@@ -153,11 +155,11 @@ def packing_jobs(spec: StudySpec, out: Path) -> list[PackingJob]:
     jobs = []
     for s in spec.sources:
         if isinstance(s, SimulatorSource):
+            cal = str(calibration_path(out, s.name)) if needs_calibration(s) else None
             for phi in s.phis:
                 for seed in s.seeds:
-                    jobs.append(
-                        PackingJob("chain", s, seed, str(run_path(out, s.name, phi, seed)), phi)
-                    )
+                    path = str(run_path(out, s.name, phi, seed))
+                    jobs.append(PackingJob("chain", s, seed, path, phi, cal))
         elif isinstance(s, DemSource):
             for seed in s.seeds:
                 jobs.append(PackingJob("pour", s, seed, str(pour_dir(out, s.name, seed))))
@@ -197,7 +199,8 @@ def _run_chain_job(job: PackingJob, progress: bool) -> None:
     import sim
 
     s: SimulatorSource = job.source
-    sim.run_chain(s.chain_spec(job.phi, job.seed), job.path, resume=True, progress=progress)
+    spec = s.chain_spec(job.phi, job.seed, calibration=job.calibration)
+    sim.run_chain(spec, job.path, resume=True, progress=progress)
 
 
 def _run_pour_job(job: PackingJob) -> None:
@@ -536,6 +539,10 @@ def _reading_job(args: tuple[StudySpec, str, str, str]) -> dict[str, Any]:
     return _guarded(run_reading, *args)
 
 
+def _calibration_job(args: tuple[SimulatorSource, str]) -> dict[str, Any]:
+    return _guarded(run_calibration, *args)
+
+
 def _pack_job(args: tuple[PackingJob, bool]) -> dict[str, Any]:
     return _run_packing(*args)
 
@@ -689,6 +696,28 @@ def run_study(
         if not (j.kind == "chain" and chain_complete(Path(j.path), j.source.configs))
         and not (j.kind == "pour" and (Path(j.path) / "pour.json").exists())
     ]
+    # 1a. each calibrated reading's own Phi(A), before its chains
+    bad_sources: set[str] = set()
+    bad_chains: set[tuple[str, str]] = set()
+    cal_sources = [s for s in spec.sources if needs_calibration(s) and s.name in need]
+    for s in list(cal_sources):  # a stored table of another plan is refused before work
+        stored_table(s, calibration_path(out, s.name))
+    cal_todo = [s for s in cal_sources if not calibration_path(out, s.name).exists()]
+    if cal_todo:
+        _log(progress, f"{len(cal_todo)} reading(s) to calibrate")
+        res = execute(
+            _calibration_job,
+            [(s, str(out)) for s in cal_todo],
+            workers=workers,
+            scheduler=scheduler,
+            desc="calibration",
+            progress=progress,
+        )
+        for s, r in zip(cal_todo, res, strict=True):
+            if not r["ok"]:
+                failures[f"calibration {s.name}"] = r["error"]
+                bad_sources.add(s.name)
+    pjobs = [j for j in pjobs if j.source.name not in bad_sources]
     if pjobs:
         _log(progress, f"{len(pjobs)} chain(s)/pour(s) to run or resume")
         inner = progress and workers == 1 and scheduler is None
@@ -700,15 +729,17 @@ def run_study(
             desc="packings",
             progress=progress,
         )
-        bad_sources = set()
         for j, r in zip(pjobs, res, strict=True):
             if not r["ok"]:
                 failures[j.label] = r["error"]
-                bad_sources.add(j.source.name)
-        for c in list(todo_cells):
-            if c.source in bad_sources:
-                failures[c.key] = "its packings failed (see above)"
-                todo_cells.remove(c)
+                if j.kind == "chain":  # the other Phi of the source still get their cells
+                    bad_chains.add((j.source.name, phi_label(j.phi)))
+                else:
+                    bad_sources.add(j.source.name)
+    for c in list(todo_cells):
+        if c.source in bad_sources or (c.source, c.phi) in bad_chains:
+            failures[c.key] = "its calibration or packings failed (see above)"
+            todo_cells.remove(c)
 
     # 2. cells
     reused += [c.key for c in cells if cell_path(out, c).exists()]

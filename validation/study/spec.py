@@ -29,7 +29,10 @@ The SPEC is a TOML file::
     warmup = 50                 # optional: fixed warm-up (default: detected)
     max_warmup = 600
     amplitude = { "0.56" = 0.18, "0.58" = 0.10 }   # A per target, or:
-    # calibration = "calibration.json"             # a `bridgestat calibrate` table
+    # calibration = "calibration.json"             # a `bridgestat calibrate` table, or:
+    # calibrate = { amplitudes = [0.06, 0.1, 0.16, 0.25], cycles = 250 }
+    #     # measure this reading's own Phi(A) first (DIR/calibration/NAME.json) and
+    #     # run each chain at the amplitude interpolated for its target Phi
     [source.params]             # RestructureParams fields (other than amplitude)
     mc_sweeps = 300
 
@@ -239,10 +242,30 @@ def _analysis_overrides(v: Any, path: str) -> tuple[tuple[str, Any], ...]:
 
 
 @dataclasses.dataclass(frozen=True)
+class CalibrationPlan:
+    """How a simulator reading is calibrated to its target volume fractions before its
+    chains run: `sim.calibrate` with the reading's own `RestructureParams` at the
+    source's N and cell, one chain of `cycles` cycles per amplitude of `amplitudes`
+    (common random numbers, seed `seed`), then the amplitude for each target Phi by
+    piecewise-linear interpolation of the measured steady-state Phi(A)
+    (`sim.amplitude_for_phi`). A target outside the measured range is not
+    extrapolated: that reading's chains fail with the measured range in the error.
+
+    A reading's restructuring rules change its Phi at a given A (deeper Monte Carlo or
+    less collective drop and roll compact more), so readings compared at the same A
+    would differ in Phi as well as in the rule; calibrating each one separates the two."""
+
+    amplitudes: tuple[float, ...]
+    cycles: int = 250
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
 class SimulatorSource:
     """Packings of the restructuring simulator: one chain (`sim.run_chain`) per Phi and
     seed. `params` are `sim.RestructureParams` overrides (validated by it), `amplitude`
-    the shaking amplitude per target Phi, or `calibration` a calibration table."""
+    the shaking amplitude per target Phi, `calibration` a calibration table, or
+    `calibrate` a `CalibrationPlan` (the study measures the reading's own table)."""
 
     name: str
     n: int
@@ -252,6 +275,7 @@ class SimulatorSource:
     params: tuple[tuple[str, Any], ...] = ()
     amplitude: tuple[tuple[float, float], ...] = ()
     calibration: str | None = None
+    calibrate: CalibrationPlan | None = None
     every: int | None = None
     warmup: int | None = None
     max_warmup: int = 2000
@@ -267,8 +291,12 @@ class SimulatorSource:
 
         return sim.RestructureParams.from_dict(dict(self.params))
 
-    def chain_spec(self, phi: float, seed: int) -> Any:
-        """The `sim.ChainSpec` of the chain at target `phi` with `seed` (validated)."""
+    def chain_spec(self, phi: float, seed: int, calibration: str | None = None) -> Any:
+        """The `sim.ChainSpec` of the chain at target `phi` with `seed` (validated).
+
+        A source with a `CalibrationPlan` needs the table the study measured
+        (`calibration`, the path of ``DIR/calibration/NAME.json``); without it the spec
+        is built at the plan's first amplitude, which validates everything else."""
         import sim
 
         kw: dict[str, Any] = {
@@ -284,6 +312,11 @@ class SimulatorSource:
         }
         if self.calibration is not None:
             kw.update(phi=phi, calibration=self.calibration)
+        elif self.calibrate is not None:
+            if calibration is not None:
+                kw.update(phi=phi, calibration=calibration)
+            else:
+                kw.update(amplitude=self.calibrate.amplitudes[0])
         else:
             kw.update(amplitude=self.amplitude_for(phi))
         return sim.ChainSpec.from_keywords(**kw)
@@ -474,8 +507,11 @@ class StudySpec:
 
     def definition(self, cell: Cell) -> dict[str, Any]:
         """What a cell's numbers depend on (stored with its result; compared on resume)."""
+        src = dataclasses.asdict(self.source(cell.source))
+        if src.get("calibrate", 0) is None:  # sources without a plan keep their old fingerprint
+            del src["calibrate"]
         return {
-            "source": _jsonable(dataclasses.asdict(self.source(cell.source))),
+            "source": _jsonable(src),
             "convention": _jsonable(dataclasses.asdict(self.convention(cell.convention))),
             "options": _jsonable(self.analysis_options(cell.convention).to_dict()),
             "phi": cell.phi,
@@ -508,6 +544,7 @@ _SIM_KEYS = (
     "params",
     "amplitude",
     "calibration",
+    "calibrate",
     "every",
     "warmup",
     "max_warmup",
@@ -564,8 +601,12 @@ def _simulator(t: Mapping[str, Any], path: str, base: Path, phis: tuple[float, .
     src_phis = _phi_list(t["phi"], f"{path}.phi") if "phi" in t else phis
     amp: list[tuple[float, float]] = []
     cal = None
-    if "amplitude" in t and "calibration" in t:
-        raise SpecError(f"{path}.amplitude", "give amplitude or calibration, not both")
+    plan = None
+    given = [k for k in ("amplitude", "calibration", "calibrate") if k in t]
+    if len(given) > 1:
+        raise SpecError(
+            f"{path}.{given[1]}", f"give one of amplitude, calibration, calibrate; got {given}"
+        )
     if "amplitude" in t:
         a = t["amplitude"]
         if isinstance(a, int | float) and not isinstance(a, bool):
@@ -593,9 +634,12 @@ def _simulator(t: Mapping[str, Any], path: str, base: Path, phis: tuple[float, .
         if not cp.exists():
             raise SpecError(f"{path}.calibration", f"{cp}: no such calibration table")
         cal = str(cp)
+    elif "calibrate" in t:
+        plan = _calibration_plan(t["calibrate"], f"{path}.calibrate")
     else:
         raise SpecError(
-            f"{path}.amplitude", "a simulator source needs amplitude (per Phi) or calibration"
+            f"{path}.amplitude",
+            "a simulator source needs amplitude (per Phi), calibration or calibrate",
         )
 
     def opt_int(k: str, lo: int) -> int | None:
@@ -613,6 +657,7 @@ def _simulator(t: Mapping[str, Any], path: str, base: Path, phis: tuple[float, .
         params=_params(t.get("params", {}), f"{path}.params"),
         amplitude=tuple(amp),
         calibration=cal,
+        calibrate=plan,
         every=opt_int("every", 1),
         warmup=opt_int("warmup", 0),
         max_warmup=_int(t.get("max_warmup", 2000), f"{path}.max_warmup", 1),
@@ -625,6 +670,26 @@ def _simulator(t: Mapping[str, Any], path: str, base: Path, phis: tuple[float, .
         except (TypeError, ValueError, OSError) as exc:
             raise SpecError(path, f"chain at Phi {phi_label(phi)}: {exc}") from None
     return src
+
+
+_CALIBRATE_KEYS = ("amplitudes", "cycles", "seed")
+
+
+def _calibration_plan(v: Any, path: str) -> CalibrationPlan:
+    _keys(v, path, _CALIBRATE_KEYS, ("amplitudes",))
+    a = v["amplitudes"]
+    if not isinstance(a, list) or len(a) < 2:
+        raise SpecError(f"{path}.amplitudes", f"give a list of at least two amplitudes, got {a!r}")
+    amps = tuple(
+        _float(x, f"{path}.amplitudes[{k}]", 0.0, 10.0, open_lo=True) for k, x in enumerate(a)
+    )
+    if len(set(amps)) != len(amps):
+        raise SpecError(f"{path}.amplitudes", f"duplicate amplitudes in {list(amps)}")
+    return CalibrationPlan(
+        amplitudes=tuple(sorted(amps)),
+        cycles=_int(v.get("cycles", 250), f"{path}.cycles", 20, 10**7),
+        seed=_int(v.get("seed", 0), f"{path}.seed", 0),
+    )
 
 
 def _dem(t: Mapping[str, Any], path: str) -> DemSource:

@@ -20,6 +20,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from .calibration import calibration_markdown
 from .score import PAPER_TABLE, Score, rank, scores_from_table
 from .spec import POOLED, StudySpec
 
@@ -157,11 +158,15 @@ def spread(table: Any, spec: StudySpec) -> list[dict[str, Any]]:
 
 def _source_line(s: Any) -> str:
     if s.kind == "simulator":
-        ctrl = (
-            f"calibration {Path(s.calibration).name}"
-            if s.calibration
-            else "A " + ", ".join(f"{a:g} (Φ {p:.2f})" for p, a in s.amplitude)
-        )
+        if s.calibration:
+            ctrl = f"calibration {Path(s.calibration).name}"
+        elif s.calibrate is not None:
+            ctrl = (
+                f"calibrated to each Φ (A = {', '.join(f'{a:g}' for a in s.calibrate.amplitudes)},"
+                f" {s.calibrate.cycles} cycles each; see Calibration)"
+            )
+        else:
+            ctrl = "A " + ", ".join(f"{a:g} (Φ {p:.2f})" for p, a in s.amplitude)
         params = ", ".join(f"{k} = {v}" for k, v in s.params) or "defaults"
         return (
             f"simulator, N = {s.n}, {s.configs} configurations per Φ and seed, seeds "
@@ -289,6 +294,7 @@ def markdown(
         row = [f"{s} / {c}", phi, _fmt(*vals.get("phi", (math.nan, math.nan)))]
         row += [cell(s, c, phi, q, vals) for q in PAPER_QUANTITIES]
         L.append("| " + " | ".join(row) + " |")
+    L += calibration_markdown(spec, out, table)
     # spread
     L += ["", "## Spread across readings (pooled numbers)", ""]
     L += [

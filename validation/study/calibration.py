@@ -1,0 +1,168 @@
+"""Per-reading calibration of a study's simulator sources to their target Phi.
+
+A simulator source with a `validation.study.spec.CalibrationPlan` (``calibrate = {...}``
+in the SPEC) has its own steady-state Phi(A) measured before its chains run: one
+`sim.calibrate` per source, with the source's N, cell and `RestructureParams`, stored as
+``DIR/calibration/NAME.json`` (a `sim.CalibrationTable`, written to a temporary name and
+renamed, so a file that exists is complete) with ``NAME.csv`` and ``NAME.png`` beside
+it. Each chain then runs at the amplitude interpolated for its target
+(`sim.amplitude_for_phi`; no extrapolation). An existing table is reused when it was
+measured for the same N, cell, parameters, amplitudes and cycles, and refused otherwise
+(a changed plan needs a new ``--out`` or the old table removed): a calibration is never
+silently mixed with another. A calibration killed half way is measured again whole.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from .spec import SimulatorSource, StudySpec, phi_label
+
+CALIBRATION_DIR = "calibration"
+
+
+def calibration_path(out: Path, source: str) -> Path:
+    """``DIR/calibration/NAME.json``: the calibration table of simulator source NAME."""
+    return Path(out) / CALIBRATION_DIR / f"{source}.json"
+
+
+def needs_calibration(source: Any) -> bool:
+    return isinstance(source, SimulatorSource) and source.calibrate is not None
+
+
+def _cell(source: SimulatorSource) -> tuple[float, float]:
+    import sim
+
+    if source.lx is not None and source.ly is not None:
+        return source.lx, source.ly
+    lx, ly = sim.default_cell(source.n)
+    return (source.lx or lx, source.ly or ly)
+
+
+def stored_table(source: SimulatorSource, path: Path) -> Any:
+    """The table at `path` checked against the source and its plan (`ValueError` naming
+    the mismatch), or None when there is none."""
+    import sim
+
+    if not path.exists():
+        return None
+    lx, ly = _cell(source)
+    table = sim.matching_calibration(
+        path, n=source.n, lx=lx, ly=ly, params=source.restructure_params()
+    )
+    plan = source.calibrate
+    assert plan is not None
+    mine = (tuple(plan.amplitudes), plan.cycles, plan.seed)
+    theirs = (tuple(sorted(table.amplitude)), table.cycles, table.seed)
+    if mine != theirs:
+        raise ValueError(
+            f"{path} was measured for amplitudes {list(theirs[0])}, {theirs[1]} cycles, seed "
+            f"{theirs[2]}; the SPEC asks for {list(mine[0])}, {mine[1]} cycles, seed {mine[2]}: "
+            "use a new --out, or remove that table to measure it again"
+        )
+    return table
+
+
+def run_calibration(source: SimulatorSource, out: str | os.PathLike[str]) -> dict[str, Any]:
+    """Measure (or reuse) the calibration table of `source` in the study folder `out`
+    and return a summary: the path, whether it was reused, and the amplitude for each
+    target Phi (or why there is none)."""
+    import sim
+    from sim.chains.calibrate import plot_calibration
+
+    plan = source.calibrate
+    if plan is None:
+        raise ValueError(f"source {source.name} has no calibration plan")
+    path = calibration_path(Path(out), source.name)
+    table = stored_table(source, path)
+    reused = table is not None
+    if table is None:
+        lx, ly = _cell(source)
+        table = sim.calibrate(
+            source.n,
+            plan.amplitudes,
+            seed=plan.seed,
+            cycles=plan.cycles,
+            lx=lx,
+            ly=ly,
+            params=source.restructure_params(),
+            workers=1,
+            progress=False,
+        )
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.unlink(missing_ok=True)
+        table.save(tmp)
+        csv = path.with_suffix(".csv")
+        csv.write_text(table.to_csv())
+        plot_calibration(table, path.with_suffix(".png"))
+        os.replace(tmp, path)  # the JSON last: a table that exists is complete
+    return {"path": str(path), "reused": reused, "amplitude": amplitudes_for(source, table)}
+
+
+def amplitudes_for(source: SimulatorSource, table: Any) -> dict[str, Any]:
+    """Target Phi label -> interpolated amplitude, or the reason there is none."""
+    import sim
+
+    res: dict[str, Any] = {}
+    for phi in source.phis:
+        try:
+            res[phi_label(phi)] = sim.amplitude_for_phi(phi, table)
+        except ValueError as exc:
+            res[phi_label(phi)] = f"not calibrated: {exc}"
+    return res
+
+
+def calibration_markdown(spec: StudySpec, out: Path | None, table: Any = None) -> list[str]:
+    """The ``## Calibration`` section of study.md: per calibrated source, the measured
+    Phi(A) and, per target, the amplitude used and the Phi the chain's stored
+    configurations have (from the study table, when given)."""
+    if out is None:
+        return []
+    srcs = [s for s in spec.sources if needs_calibration(s)]
+    if not srcs:
+        return []
+    import sim
+
+    L = [
+        "",
+        "## Calibration of the simulator readings",
+        "",
+        "Each reading's own steady-state Φ(A) (`sim.calibrate`: one chain per amplitude "
+        "from one deposit, common random numbers, block-mean errors), and the amplitude "
+        "interpolated for each target; `Φ stored` is the mean over the reading's stored "
+        "configurations (history convention or the first one).",
+        "",
+    ]
+    for s in srcs:
+        path = calibration_path(out, s.name)
+        if not path.exists():
+            L.append(f"- **{s.name}**: no calibration table ({path.name} missing)")
+            continue
+        t = sim.CalibrationTable.load(path)
+        pts = ", ".join(
+            f"{a:g}: {p:.4f} ± {e:.4f}" + ("" if ok else " (no steady state)")
+            for a, p, e, ok in sorted(zip(t.amplitude, t.phi, t.phi_se, t.steady, strict=True))
+        )
+        L.append(f"- **{s.name}** (N = {t.n}, {t.cycles} cycles per A): Φ(A) = {pts}")
+        for lab, a in amplitudes_for(s, t).items():
+            if isinstance(a, str):
+                L.append(f"  - Φ {lab}: {a}")
+                continue
+            got = _stored_phi(table, s.name, lab)
+            tail = "" if math.isnan(got[0]) else f"; Φ stored {got[0]:.4f} ± {got[1]:.4f}"
+            L.append(f"  - Φ {lab}: A = {a:.4f}{tail}")
+    return L
+
+
+def _stored_phi(table: Any, source: str, phi: str) -> tuple[float, float]:
+    if table is None or not len(table):
+        return math.nan, math.nan
+    g = table[(table["source"] == source) & (table["phi"] == phi) & (table["quantity"] == "phi")]
+    if not len(g):
+        return math.nan, math.nan
+    r = g.iloc[0]
+    return float(r["value"]), float(r["stderr"])
