@@ -4,9 +4,14 @@
 ``out_dir``, or copies the outputs of a finished one (``results=DIR``), then writes
 
 - ``report.pdf`` always (matplotlib only, `write_pdf_report`): the comparison table of
-  results.json on `table_pages` page(s), then one page per figure (its PNG and caption);
+  results.json on `table_pages` page(s), then, with ``study=``, the study's conclusion
+  (`validation.study.conclusion.CONCLUSION_PAGES` pages), then one page per figure (its
+  PNG and caption);
 - ``reproduction.tex`` (`validation.tex.reproduction_tex`): what was computed, the
-  table (results.tex) and every figure (the PDFs);
+  table (results.tex), with ``study=`` a section on what the readings say, and every
+  figure (the PDFs);
+- ``study_conclusion.md`` with ``study=``: the conclusion computed from the study
+  tables (`validation.study.conclusion.conclude`), beside results.md;
 - ``reproduction.pdf`` where pdflatex is installed (`validation.tex.build_pdf`).
 
 Every output path is checked, and existing outputs refused unless ``force``, before any
@@ -34,7 +39,9 @@ from .reproduce import OUTPUT_FILES, reproduce
 from .reproduce import existing_outputs as _reproduce_outputs
 
 #: what `write_paper` adds to the outputs of `reproduce`
-PAPER_FILES = ("report.pdf", "reproduction.tex", "reproduction.pdf")
+PAPER_FILES = ("report.pdf", "reproduction.tex", "reproduction.pdf", "study_conclusion.md")
+#: the conclusion of the studies given to `write_paper` (``study=``)
+STUDY_CONCLUSION_FILE = "study_conclusion.md"
 #: rows of the comparison table per page of report.pdf
 TABLE_ROWS_PER_PAGE = 16
 
@@ -51,6 +58,8 @@ class PaperResult:
     latex_pdf: Path | None
     latex_message: str
     figures: tuple[str, ...]
+    conclusion: Any = None  # validation.study.conclusion.StudyConclusion, with study=
+    conclusion_md: Path | None = None
 
 
 def table_pages(n_rows: int) -> int:
@@ -162,11 +171,14 @@ def write_pdf_report(
     *,
     path: str | os.PathLike[str] | None = None,
     figures: Sequence[str] | None = None,
+    conclusion: Any = None,
 ) -> Path:
     """report.pdf from the outputs of `reproduce` in ``out_dir`` (results.json and the PNG
     figures), with matplotlib alone: the comparison table (`table_pages` pages,
-    `table_page`), then one page per figure of ``figures`` (`figure_page`; default every
-    figure of `validation.figures.FIGURES`)."""
+    `table_page`), then the pages of ``conclusion`` (a
+    `validation.study.conclusion.StudyConclusion`, `StudyConclusion.pdf_pages`) where
+    given, then one page per figure of ``figures`` (`figure_page`; default every figure
+    of `validation.figures.FIGURES`)."""
     from matplotlib.backends.backend_pdf import PdfPages
 
     plt = _figures._plt()
@@ -182,6 +194,11 @@ def write_pdf_report(
         for page in range(n_pages):
             chunk = rows[page * TABLE_ROWS_PER_PAGE : (page + 1) * TABLE_ROWS_PER_PAGE]
             fig = table_page(chunk, meta, page, n_pages)
+            try:
+                pdf.savefig(fig)
+            finally:
+                plt.close(fig)
+        for fig in conclusion.pdf_pages() if conclusion is not None else ():
             try:
                 pdf.savefig(fig)
             finally:
@@ -211,6 +228,7 @@ def write_paper(
     seed: int = 1,
     n_boot: int | None = None,
     calibration: str | os.PathLike[str] | None = None,
+    study: Sequence[str | os.PathLike[str]] | None = None,
     force: bool = False,
     progress: bool = True,
 ) -> PaperResult:
@@ -222,15 +240,26 @@ def write_paper(
       from, instead of running the job.
     - `preset`, `runs`, `runs_dir` (default ``out/paper-runs-PRESET``), `seed`, `n_boot`,
       `calibration`, `progress`: as `validation.reproduce.reproduce`.
+    - `study`: ``study.csv`` tables of ``bridgestat study`` (or folders holding one):
+      their conclusion (`validation.study.conclusion.conclude`) goes into report.pdf,
+      reproduction.tex and ``study_conclusion.md``. Without it the outputs are as before.
     - `force`: replace the outputs already in ``out_dir`` (refused otherwise,
       FileExistsError).
 
     Raises `validation.outputs.OutputPathError` (an output that cannot be written),
-    FileExistsError, FileNotFoundError or ValueError before any work.
+    FileExistsError, FileNotFoundError or ValueError (among them
+    `validation.study.conclusion.StudyTableError`: a study table that cannot be read)
+    before any work.
     """
     out = check_output_dir(out_dir)
     if n_boot is not None:
         check_n_boot(n_boot)
+    conclusion = None
+    if study is not None:
+        from .study.conclusion import conclude
+
+        # every table read and checked before any work
+        conclusion = conclude(study, what="--study")
     old = existing_outputs(out)
     if old and not force:
         raise FileExistsError(
@@ -260,17 +289,36 @@ def write_paper(
             force=True,  # refusal was decided above for the whole folder
             progress=progress,
         )
-    return _write_documents(out)
+    return _write_documents(out, conclusion)
 
 
-def _write_documents(out: Path) -> PaperResult:
+def _write_documents(out: Path, conclusion: Any = None) -> PaperResult:
     from .tex import build_pdf, reproduction_tex
 
     meta = json.loads((out / "results.json").read_text()).get("meta", {})
     caps = {q.label: q.caption or q.label for q in QUANTITIES}
     figs = tuple(lab for lab in _figures.FIGURES if (out / f"{lab}.pdf").exists())
-    report_pdf = write_pdf_report(out)
+    report_pdf = write_pdf_report(out, conclusion=conclusion)
+    md = out / STUDY_CONCLUSION_FILE
+    if conclusion is not None:
+        md.write_text(
+            "# The study's conclusion\n\n" + conclusion.markdown(heading="##"), encoding="utf-8"
+        )
+        sections: tuple[str, ...] = (conclusion.latex(),)
+    else:
+        # a replaced folder (--force) keeps no conclusion of studies no longer given
+        md.unlink(missing_ok=True)
+        sections = ()
     tex = out / "reproduction.tex"
-    tex.write_text(reproduction_tex(meta, [(f, caps[f]) for f in figs]))
+    tex.write_text(reproduction_tex(meta, [(f, caps[f]) for f in figs], sections=sections))
     latex_pdf, why = build_pdf(tex)
-    return PaperResult(out, report_pdf, tex, latex_pdf, why, figs)
+    return PaperResult(
+        out,
+        report_pdf,
+        tex,
+        latex_pdf,
+        why,
+        figs,
+        conclusion=conclusion,
+        conclusion_md=md if conclusion is not None else None,
+    )

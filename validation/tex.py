@@ -77,6 +77,14 @@ def itemize(items: Iterable[str]) -> str:
     return "\n".join([r"\begin{itemize}", *(f"  \\item {x}" for x in items), r"\end{itemize}"])
 
 
+def tabular(head: Sequence[str], rows: Iterable[Sequence[str]], align: str) -> str:
+    """A ``tabular`` with a header row and rules; cells are already escaped LaTeX."""
+    lines = [rf"\begin{{tabular}}{{{align}}}", r"\hline", " & ".join(head) + r" \\", r"\hline"]
+    lines += [" & ".join(r) + r" \\" for r in rows]
+    lines += [r"\hline", r"\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
 def figure(file: str, caption: str, label: str, *, width: str = "0.8\\linewidth") -> str:
     """A floating figure including ``file`` (LaTeX ``caption`` as given)."""
     return (
@@ -113,10 +121,13 @@ number. $\langle\Theta^2\rangle$ at size $n$ is the $\sigma^2$ of the half-Gauss
 dividing out $\sin\Theta$ and is fitted with \texttt{Thvar} at $s=n-1$."""
 
 
-def reproduction_tex(meta: Mapping[str, Any], figures: Sequence[tuple[str, str]]) -> str:
+def reproduction_tex(
+    meta: Mapping[str, Any], figures: Sequence[tuple[str, str]], *, sections: Sequence[str] = ()
+) -> str:
     """reproduction.tex: what was computed (from results.json's ``meta``), the comparison
-    table (``\\input{results.tex}``) and each figure of ``figures`` ((label, caption): the
-    file ``<label>.pdf`` beside the .tex)."""
+    table (``\\input{results.tex}``), the LaTeX ``sections`` given (e.g. the study's
+    conclusion, `validation.study.conclusion.StudyConclusion.latex`) and each figure of
+    ``figures`` ((label, caption): the file ``<label>.pdf`` beside the .tex)."""
     items = [
         f"{label}: {tex_escape(str(meta[k]))}"
         for k, label in _META_ITEMS
@@ -135,7 +146,8 @@ def reproduction_tex(meta: Mapping[str, Any], figures: Sequence[tuple[str, str]]
         f"{itemize(items)}\n"
         "Table~\\ref{tab:results} lists every number of the paper beside ours.\n"
         "\\input{results.tex}\n"
-        "\\clearpage\n"
+        + "".join(sections)
+        + "\\clearpage\n"
         f"{figs}"
     )
     title = [

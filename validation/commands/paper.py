@@ -6,13 +6,19 @@ finished `bridgestat reproduce` (--results DIR), and writes report.pdf (always: 
 comparison table and every figure, matplotlib only) and reproduction.tex: a LaTeX
 report that says what was computed and includes the comparison table (results.tex)
 and every figure. With pdflatex installed it also builds reproduction.pdf (otherwise
-it says so and skips it). Existing outputs are refused unless --force; output paths
-are checked before any work.
+it says so and skips it). With --study (study.csv tables of `bridgestat study`, or
+their folders) the conclusion computed from them (what is robust across the readings,
+what moves, the best joint match, whether any reading gives p, sigma_eq^2, tau and Z
+together) is added to report.pdf and reproduction.tex and written to
+study_conclusion.md. Existing outputs are refused unless --force; output paths and
+study tables are checked before any work.
 
 Examples:
   bridgestat paper                              # quick preset
   bridgestat paper --preset paper
   bridgestat paper --results out/reproduce-quick --out paper
+  bridgestat paper --results paper --out paper --force \\
+      --study paper/study/screening paper/study/collectivity paper/study/finalists
 """
 
 from __future__ import annotations
@@ -56,6 +62,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="bootstrap replicates over configurations (integer >= 0; default: the preset's)",
     )
     parser.add_argument("--calibration", default=None)
+    parser.add_argument(
+        "--study",
+        nargs="+",
+        action="extend",
+        default=None,
+        metavar="CSV_OR_DIR",
+        help="study.csv tables of `bridgestat study` (or folders holding one): add their "
+        "conclusion to the report (repeatable)",
+    )
     parser.add_argument("--force", action="store_true", help="replace existing outputs")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -73,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             n_boot=args.bootstrap,
             calibration=args.calibration,
+            study=args.study,
             force=args.force,
             progress=not args.no_progress,
         )
@@ -81,6 +97,17 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(f"wrote {res.report_pdf} (comparison table and {len(res.figures)} figures)")
     print(f"wrote {res.tex} ({len(res.figures)} figures, table results.tex)")
+    if res.conclusion is not None:
+        c = res.conclusion
+        best = "none" if c.best is None else f"{c.best.label} (chi^2 = {c.best.score.chi2:.1f})"
+        head = (
+            "yes: " + ", ".join(r.label for r in c.headline_matches) if c.headline_matches else "no"
+        )
+        print(
+            f"wrote {res.conclusion_md} ({len(c.readings)} readings of {len(c.tables)} studies; "
+            f"robust: {', '.join(c.robust()) or 'none'}; best joint match: {best}; "
+            f"p, sigma_eq^2, tau and Z together: {head})"
+        )
     if res.latex_pdf is not None:
         print(f"wrote {res.latex_pdf}")
     elif res.latex_message == "pdflatex not found":

@@ -3,6 +3,7 @@
     bridgestat study paper/study/specs/screening.toml --out out/screening --workers 2
     bridgestat study SPEC.toml --out DIR --resume            # continue / reuse cells
     bridgestat study SPEC.toml --out DIR --scheduler tcp://host:8786
+    bridgestat study --conclude paper/study/screening paper/study/finalists --out DIR
 
 SPEC.toml lists sources of packings (simulator readings: RestructureParams overrides,
 N, configurations, seeds, Phi by amplitude or calibration; DEM pours by LAMMPS; packing
@@ -17,6 +18,13 @@ the spread of each quantity across readings, the joint-match ranking against the
 paper's table) and DIR/study_*.png/pdf. Chains go to DIR/runs (resumed after a kill),
 pours to DIR/pours, per-cell results to DIR/cells (a complete cell is never
 recomputed). A finished DIR is refused unless --resume or --force.
+
+--conclude CSV_OR_DIR... runs nothing: it reads finished study tables (study.csv, or
+folders holding one with the spec.toml beside it) and writes DIR/conclusion.md and
+DIR/conclusion.pdf: which of the paper's numbers are robust across the readings, which
+move and by how much, simulator and DEM packings apart, the best joint match, and
+whether any reading gives p, sigma_eq^2, tau and Z together
+(validation.study.conclusion; `bridgestat paper --study` puts the same into the report).
 """
 
 from __future__ import annotations
@@ -28,7 +36,16 @@ HELP = "Run a matrix of readings (sources x conventions x Phi) and score them ag
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("spec", help="the study's SPEC file (TOML)")
+    parser.add_argument("spec", nargs="?", default=None, help="the study's SPEC file (TOML)")
+    parser.add_argument(
+        "--conclude",
+        nargs="+",
+        action="extend",
+        default=None,
+        metavar="CSV_OR_DIR",
+        help="instead of running a SPEC: conclude on finished study tables (study.csv or "
+        "their folders) into --out (conclusion.md, conclusion.pdf)",
+    )
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
     parser.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://...)")
@@ -41,9 +58,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
+def _conclude(args: argparse.Namespace) -> int:
+    from validation.study.conclusion import write_conclusion
+
+    if args.spec is not None:
+        print("bridgestat study: give a SPEC or --conclude, not both", file=sys.stderr)
+        return 2
+    try:
+        md, pdf, res = write_conclusion(
+            args.conclude, args.out, force=args.force, what="--conclude"
+        )
+    except (FileExistsError, ValueError) as exc:
+        print(f"bridgestat study: {exc}", file=sys.stderr)
+        return 2
+    n = f"{len(res.readings)} readings of {len(res.tables)} studies"
+    print(f"bridgestat study: {n} -> {md}, {pdf}")
+    for line in res.summary():
+        print(f"  {line}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from validation.study import SpecError, load_spec, run_study
 
+    if args.conclude is not None:
+        return _conclude(args)
+    if args.spec is None:
+        print("bridgestat study: give a SPEC file (or --conclude CSV_OR_DIR...)", file=sys.stderr)
+        return 2
     if args.workers < 1:
         print("bridgestat study: --workers must be >= 1", file=sys.stderr)
         return 2
