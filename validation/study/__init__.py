@@ -4,7 +4,9 @@ A reading is a source of packings (simulator parameters, DEM pours, packing or r
 files) analysed with one identification convention (`spec`); `run_study` runs the
 matrix sources x conventions x Phi through the chains (resumable), `table` writes
 ``study.csv`` / ``study.md``, `score` the joint match with the paper's table, `figures`
-the quantities against the readings. The command is ``bridgestat study SPEC.toml``.
+the quantities against the readings, and `conclusion` what the finished tables say
+(`conclude`: robust and moving quantities, the best joint match, the paper's headline).
+The command is ``bridgestat study SPEC.toml`` (``--conclude CSV...`` for the last).
 """
 
 from .run import QUANTITIES as QUANTITIES
@@ -22,3 +24,10 @@ from .spec import StudySpec as StudySpec
 from .spec import load_spec as load_spec
 from .spec import parse_spec as parse_spec
 from .table import COLUMNS as COLUMNS
+
+# isort: split
+# --- the conclusion of finished study tables ---
+from .conclusion import StudyConclusion as StudyConclusion
+from .conclusion import StudyTableError as StudyTableError
+from .conclusion import conclude as conclude
+from .conclusion import write_conclusion as write_conclusion

@@ -124,25 +124,27 @@ class StudyTable:
         return dict(self.tolerance).get(quantity, DEFAULT_REL_TOL)
 
 
-def _float_cell(text: str, path: Path, line: int, column: str) -> float:
+def _float_cell(text: str, where: str, column: str) -> float:
     if text.strip() == "":
         return math.nan
     try:
         return float(text)
     except ValueError:
-        raise StudyTableError(
-            f"{path} line {line}: column {column} is {text!r}, not a number"
-        ) from None
+        raise StudyTableError(f"{where}: column {column} is {text!r}, not a number") from None
 
 
-def _read_spec(spec: Path) -> tuple[str | None, dict[str, str], dict[str, str], dict[str, float]]:
+def _read_spec(
+    spec: Path, where: str
+) -> tuple[str | None, dict[str, str], dict[str, str], dict[str, float]]:
     """Name, source kinds, convention rules and tolerances from a study's SPEC (read as
     TOML only: the SPEC was validated when the study ran, and a DEM source must not need
     LAMMPS here)."""
     try:
         data = tomllib.loads(spec.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise StudyTableError(f"{spec}: not valid TOML ({exc})") from None
+        raise StudyTableError(
+            f"{where}: the SPEC beside it, {spec}, is not valid TOML ({exc})"
+        ) from None
     st = data.get("study", {})
     st = st if isinstance(st, dict) else {}
     name = st.get("name") if isinstance(st.get("name"), str) else None
@@ -160,7 +162,9 @@ def _read_spec(spec: Path) -> tuple[str | None, dict[str, str], dict[str, str], 
     raw = st.get("tolerance", {})
     for k, v in raw.items() if isinstance(raw, dict) else ():
         if isinstance(v, bool) or not isinstance(v, int | float) or not v >= 0:
-            raise StudyTableError(f"{spec}: study.tolerance.{k} = {v!r} is not a number >= 0")
+            raise StudyTableError(
+                f"{where}: {spec}: study.tolerance.{k} = {v!r} is not a number >= 0"
+            )
         tol[str(k)] = float(v)
     return name, kinds, rules, tol
 
@@ -194,11 +198,12 @@ def read_study_table(path: str | os.PathLike[str], *, what: str = "study") -> St
             continue
         if len(r) != len(COLUMNS):
             raise StudyTableError(
-                f"{p} line {i}: {len(r)} fields, expected {len(COLUMNS)} ({', '.join(COLUMNS)})"
+                f"{what} {p} line {i}: {len(r)} fields, expected {len(COLUMNS)} "
+                f"({', '.join(COLUMNS)})"
             )
         src, conv, phi, q, v, se = r
-        value = _float_cell(v, p, i, "value")
-        stderr = _float_cell(se, p, i, "stderr")
+        value = _float_cell(v, f"{what} {p} line {i}", "value")
+        stderr = _float_cell(se, f"{what} {p} line {i}", "stderr")
         if phi == POOLED:
             pooled.append((src, conv, q, value, stderr))
     if not pooled:
@@ -208,7 +213,7 @@ def read_study_table(path: str | os.PathLike[str], *, what: str = "study") -> St
     spec = p.parent / SPEC_FILE
     name, kinds, rules, tol = (None, {}, {}, {})
     if spec.is_file():
-        name, kinds, rules, tol = _read_spec(spec)
+        name, kinds, rules, tol = _read_spec(spec, f"{what} {p}")
     return StudyTable(
         path=p,
         name=name or p.parent.name or p.stem,
