@@ -630,7 +630,7 @@ class StudyConclusion:
             "$2\\sigma_q$, the resolution of the joint score (the paper's error or "
             "tolerance, and the median standard error); otherwise it moves by "
             "(max $-$ min)/$\\sigma_q$.\n"
-            + itemize(tex_escape(s) for s in self.summary())
+            + itemize(tex_escape(s).replace(r"$\sigma$\_q", r"$\sigma_q$") for s in self.summary())
             + "\n\\begin{center}\\resizebox{\\linewidth}{!}{%\n"
             + tabular(head, rows, "llllllll")
             + "}\\end{center}\n"
