@@ -469,7 +469,7 @@ def test_calibration_plan_errors_are_named(tmp_path, calibrate, path, needle):
     with pytest.raises(SpecError) as ei:
         load_spec(_write(tmp_path, text))
     assert path in str(ei.value) and needle in str(ei.value)
-    both = CALIBRATED.replace("calibrate =", 'amplitude = 0.1\ncalibrate =')
+    both = CALIBRATED.replace("calibrate =", "amplitude = 0.1\ncalibrate =")
     with pytest.raises(SpecError, match="one of amplitude, calibration, calibrate"):
         load_spec(_write(tmp_path, both, "both.toml"))
 
@@ -504,18 +504,85 @@ def test_calibrated_reading_runs_at_its_own_interpolated_amplitude(tmp_path):
     assert cal.stat().st_mtime_ns == stamp
 
 
-def test_unreachable_target_fails_that_chain_only(tmp_path):
-    """A target outside the calibrated Phi range is not extrapolated: its chain fails
-    with the measured range in the error, reported in study.md; the other Phi's cell is
-    still made."""
-    text = CALIBRATED.replace("[0.5, 0.05]", "[0.5, 0.3]")  # Phi ~ 0.53-0.55: 0.58 is out
-    out = tmp_path / "study"
-    from validation.study import run_study
+def _table(amps, phis, steady=None):
+    import sim
 
-    res = run_study(load_spec(_write(tmp_path, text)), out, progress=False)
-    keys = " ".join(res.failures)
-    assert "sim-cal-phi0.58" in keys and "outside the calibrated range" in " ".join(
-        res.failures.values()
+    k = len(amps)
+    return sim.CalibrationTable(
+        n=150,
+        lx=5.0,
+        ly=5.0,
+        seed=0,
+        cycles=40,
+        params={},
+        amplitude=tuple(amps),
+        phi=tuple(phis),
+        phi_se=(1e-4,) * k,
+        Z=(4.5,) * k,
+        Z_se=(0.01,) * k,
+        tau_phi=(1.0,) * k,
+        warmup=(5,) * k,
+        steady=tuple(steady or [True] * k),
+        unstable=(0.0,) * k,
     )
-    assert (out / "cells" / "sim-cal__history__0.56.json").exists() or "phi0.56" in keys
-    assert "outside the calibrated range" in (out / "study.md").read_text()
+
+
+def test_plan_amplitude_interpolates_takes_the_nearest_or_refuses():
+    """Inside the measured range: the interpolated A; outside but within REACH_TOL of
+    the nearest measured Phi (or on a curve not monotone in A): that point's A; beyond:
+    not reached (no amplitude), with the measured range in the note."""
+    from validation.study.calibration import REACH_TOL, plan_amplitude
+
+    t = _table([0.1, 0.2, 0.3], [0.59, 0.57, 0.55])
+    p = plan_amplitude(0.56, t)
+    assert p.how == "interpolated" and p.amplitude == pytest.approx(0.25)
+    p = plan_amplitude(0.55 - REACH_TOL / 2, t)
+    assert p.how == "nearest" and p.amplitude == 0.3 and "0.5500" in p.note
+    p = plan_amplitude(0.54, t)
+    assert p.how == "not reached" and p.amplitude is None and "0.5500-0.5900" in p.note
+    flat = _table([0.1, 0.25, 0.45], [0.5856, 0.5810, 0.5815])  # one sphere at a time
+    p = plan_amplitude(0.58, flat)
+    assert p.how == "nearest" and p.amplitude == 0.25
+    p = plan_amplitude(0.583, flat)  # inside the range, but Phi(A) is not monotone
+    assert p.how == "nearest" and "not monotone" in p.note
+    assert plan_amplitude(0.56, flat).how == "not reached"
+    off = _table([0.1, 0.2, 0.3], [0.59, 0.57, 0.55], steady=[False, False, True])
+    assert plan_amplitude(0.56, off).how == "not reached"  # one steady point, 0.01 away
+    assert plan_amplitude(0.551, off).how == "nearest"
+
+
+def test_unreached_target_has_no_cell_and_is_reported(tmp_path):
+    """A target the reading does not reach gets no chain and no cell (reported in
+    study.md, not a failure); the reading is pooled over its other Phi."""
+    import sim
+    from validation.study import run_study
+    from validation.study.calibration import plan_amplitude
+
+    text = CALIBRATED.replace("[0.5, 0.05]", "[0.5, 0.3]")
+    spec = load_spec(_write(tmp_path, text))
+    src = spec.sources[0]
+    table = sim.calibrate(
+        150,
+        src.calibrate.amplitudes,
+        seed=0,
+        cycles=40,
+        lx=src.lx or sim.default_cell(150)[0],
+        ly=src.ly or sim.default_cell(150)[1],
+        params=src.restructure_params(),
+        progress=False,
+    )
+    plans = {phi: plan_amplitude(phi, table) for phi in (0.56, 0.58)}
+    assert plans[0.58].amplitude is None  # Phi ~ 0.53-0.55 at these amplitudes
+    out = tmp_path / "study"
+    res = run_study(spec, out, progress=False)
+    assert not res.failures
+    assert not (out / "cells" / "sim-cal__history__0.58.json").exists()
+    assert not (out / "runs" / "sim-cal-phi0.58-seed1.h5").exists()
+    md = (out / "study.md").read_text()
+    assert "Φ 0.58: **not reached**" in md
+    table_csv = pd.read_csv(out / "study.csv", dtype={"phi": str})
+    got = set(table_csv["phi"])
+    if plans[0.56].amplitude is None:
+        assert got <= {"pooled"}
+    else:
+        assert got == {"0.56", "pooled"}

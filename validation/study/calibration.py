@@ -6,7 +6,9 @@ in the SPEC) has its own steady-state Phi(A) measured before its chains run: one
 ``DIR/calibration/NAME.json`` (a `sim.CalibrationTable`, written to a temporary name and
 renamed, so a file that exists is complete) with ``NAME.csv`` and ``NAME.png`` beside
 it. Each chain then runs at the amplitude interpolated for its target
-(`sim.amplitude_for_phi`; no extrapolation). An existing table is reused when it was
+(`sim.amplitude_for_phi`; no extrapolation: a target outside the measured range runs
+at the nearest measured amplitude when that one's Phi is within `REACH_TOL`, and is
+otherwise *not reached*, reported, with no cell). An existing table is reused when it was
 measured for the same N, cell, parameters, amplitudes and cycles, and refused otherwise
 (a changed plan needs a new ``--out`` or the old table removed): a calibration is never
 silently mixed with another. A calibration killed half way is measured again whole.
@@ -14,6 +16,7 @@ silently mixed with another. A calibration killed half way is measured again who
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from pathlib import Path
@@ -100,19 +103,81 @@ def run_calibration(source: SimulatorSource, out: str | os.PathLike[str]) -> dic
         csv.write_text(table.to_csv())
         plot_calibration(table, path.with_suffix(".png"))
         os.replace(tmp, path)  # the JSON last: a table that exists is complete
-    return {"path": str(path), "reused": reused, "amplitude": amplitudes_for(source, table)}
+    plans = amplitudes_for(source, table)
+    return {
+        "path": str(path),
+        "reused": reused,
+        "amplitude": {k: v.amplitude for k, v in plans.items()},
+    }
 
 
-def amplitudes_for(source: SimulatorSource, table: Any) -> dict[str, Any]:
-    """Target Phi label -> interpolated amplitude, or the reason there is none."""
+#: How far (in Phi) a target may lie from the nearest measured steady-state Phi when it
+#: cannot be interpolated (outside the measured range, or a curve that is not monotone
+#: in A): within it, the chain runs at that measured amplitude (said in study.md);
+#: beyond it, the target is *not reached* by the reading: no chain, no cell, and the
+#: reading's pooled numbers come from its other Phi. 0.002 is ~10 block errors of a
+#: calibration point and the Phi step the paper resolves (0.56 vs 0.58) over 10.
+REACH_TOL = 0.002
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannedAmplitude:
+    """The amplitude a calibrated reading runs at for one target Phi: interpolated
+    (``how = "interpolated"``), the nearest measured one (``"nearest"``, within
+    `REACH_TOL`), or none (``"not reached"``, ``amplitude`` None); ``note`` says why."""
+
+    target: float
+    amplitude: float | None
+    how: str
+    note: str = ""
+
+
+def plan_amplitude(phi: float, table: Any) -> PlannedAmplitude:
+    """The amplitude for target `phi` from the calibration `table` (see
+    `PlannedAmplitude`, `REACH_TOL`)."""
     import sim
 
-    res: dict[str, Any] = {}
-    for phi in source.phis:
-        try:
-            res[phi_label(phi)] = sim.amplitude_for_phi(phi, table)
-        except ValueError as exc:
-            res[phi_label(phi)] = f"not calibrated: {exc}"
+    try:
+        return PlannedAmplitude(phi, sim.amplitude_for_phi(phi, table), "interpolated")
+    except ValueError as exc:
+        why = str(exc)
+    rows = [(a, p) for a, p, ok in zip(table.amplitude, table.phi, table.steady, strict=True) if ok]
+    if not rows:
+        return PlannedAmplitude(phi, None, "not reached", f"no steady amplitude ({why})")
+    a_near, p_near = min(rows, key=lambda r: abs(r[1] - phi))
+    lo, hi = min(p for _, p in rows), max(p for _, p in rows)
+    span = f"measured Φ {lo:.4f}-{hi:.4f} over A {min(table.amplitude):g}-{max(table.amplitude):g}"
+    if "monotone" in why:
+        span += " (not monotone in A)"
+    if abs(p_near - phi) <= REACH_TOL:
+        return PlannedAmplitude(
+            phi, float(a_near), "nearest", f"{span}: runs at A = {a_near:g} (Φ {p_near:.4f})"
+        )
+    return PlannedAmplitude(
+        phi, None, "not reached", f"{span}; nearest Φ {p_near:.4f} at A = {a_near:g}"
+    )
+
+
+def amplitudes_for(source: SimulatorSource, table: Any) -> dict[str, PlannedAmplitude]:
+    """Target Phi label -> the planned amplitude of each of the source's targets."""
+    return {phi_label(phi): plan_amplitude(phi, table) for phi in source.phis}
+
+
+def unreached(spec: StudySpec, out: Path) -> dict[tuple[str, str], str]:
+    """(source, Phi label) -> why, for the targets that calibrated readings do not reach
+    (read from the calibration tables in `out`; a reading not calibrated yet has none)."""
+    import sim
+
+    res: dict[tuple[str, str], str] = {}
+    for s in spec.sources:
+        if not needs_calibration(s):
+            continue
+        path = calibration_path(out, s.name)
+        if not path.exists():
+            continue
+        for lab, plan in amplitudes_for(s, sim.CalibrationTable.load(path)).items():
+            if plan.amplitude is None:
+                res[(s.name, lab)] = plan.note
     return res
 
 
@@ -148,13 +213,14 @@ def calibration_markdown(spec: StudySpec, out: Path | None, table: Any = None) -
             for a, p, e, ok in sorted(zip(t.amplitude, t.phi, t.phi_se, t.steady, strict=True))
         )
         L.append(f"- **{s.name}** (N = {t.n}, {t.cycles} cycles per A): Φ(A) = {pts}")
-        for lab, a in amplitudes_for(s, t).items():
-            if isinstance(a, str):
-                L.append(f"  - Φ {lab}: {a}")
+        for lab, plan in amplitudes_for(s, t).items():
+            if plan.amplitude is None:
+                L.append(f"  - Φ {lab}: **not reached** by this reading ({plan.note}): no cell")
                 continue
             got = _stored_phi(table, s.name, lab)
             tail = "" if math.isnan(got[0]) else f"; Φ stored {got[0]:.4f} ± {got[1]:.4f}"
-            L.append(f"  - Φ {lab}: A = {a:.4f}{tail}")
+            near = f" (nearest measured: {plan.note})" if plan.how == "nearest" else ""
+            L.append(f"  - Φ {lab}: A = {plan.amplitude:.4f}{near}{tail}")
     return L
 
 

@@ -45,7 +45,14 @@ from typing import Any
 
 import numpy as np
 
-from .calibration import calibration_path, needs_calibration, run_calibration, stored_table
+from .calibration import (
+    calibration_path,
+    needs_calibration,
+    plan_amplitude,
+    run_calibration,
+    stored_table,
+    unreached,
+)
 from .spec import (
     MEASURED,
     POOLED,
@@ -199,7 +206,16 @@ def _run_chain_job(job: PackingJob, progress: bool) -> None:
     import sim
 
     s: SimulatorSource = job.source
-    spec = s.chain_spec(job.phi, job.seed, calibration=job.calibration)
+    if job.calibration is None:
+        spec = s.chain_spec(job.phi, job.seed)
+    else:
+        plan = plan_amplitude(job.phi, sim.CalibrationTable.load(job.calibration))
+        if plan.amplitude is None:
+            raise ValueError(f"Phi {phi_label(job.phi)} not reached: {plan.note}")
+        if plan.how == "interpolated":  # the run records its target and table
+            spec = s.chain_spec(job.phi, job.seed, calibration=job.calibration)
+        else:
+            spec = s.chain_spec(job.phi, job.seed, amplitude=plan.amplitude)
     sim.run_chain(spec, job.path, resume=True, progress=progress)
 
 
@@ -454,10 +470,19 @@ def run_cell(spec: StudySpec, cell: Cell, out: str | os.PathLike[str]) -> dict[s
     return rec
 
 
+def reached_cells(spec: StudySpec, out: Path) -> list[Cell]:
+    """The SPEC's cells less those at a target Phi that their calibrated reading does not
+    reach (`validation.study.calibration.unreached`)."""
+    gone = unreached(spec, Path(out))
+    return [c for c in spec.cells() if (c.source, c.phi) not in gone]
+
+
 def _reading_fingerprint(spec: StudySpec, source: str, convention: str, out: Path) -> str:
     """The definitions of the reading's cells and when each was written: a recomputed
     cell makes its reading stale."""
-    cells = [c for c in spec.cells() if c.source == source and c.convention == convention]
+    cells = [
+        c for c in reached_cells(spec, out) if c.source == source and c.convention == convention
+    ]
     parts = []
     for c in cells:
         rec = _read_json(cell_path(out, c)) or {}
@@ -482,7 +507,9 @@ def run_reading(
 
     out = Path(out)
     t0 = time.perf_counter()
-    cells = [c for c in spec.cells() if c.source == source and c.convention == convention]
+    cells = [
+        c for c in reached_cells(spec, out) if c.source == source and c.convention == convention
+    ]
     bt, ct = [], []
     for i, c in enumerate(cells):
         base = cell_path(out, c)
@@ -717,7 +744,18 @@ def run_study(
             if not r["ok"]:
                 failures[f"calibration {s.name}"] = r["error"]
                 bad_sources.add(s.name)
-    pjobs = [j for j in pjobs if j.source.name not in bad_sources]
+    # targets a calibrated reading does not reach: no chain, no cell (reported)
+    gone = unreached(spec, out)
+    if gone:
+        _log(progress, f"{len(gone)} target(s) not reached by their reading (no cell)")
+    cells = [c for c in cells if (c.source, c.phi) not in gone]
+    todo_cells = [c for c in todo_cells if (c.source, c.phi) not in gone]
+    pjobs = [
+        j
+        for j in pjobs
+        if j.source.name not in bad_sources
+        and not (j.kind == "chain" and (j.source.name, phi_label(j.phi)) in gone)
+    ]
     if pjobs:
         _log(progress, f"{len(pjobs)} chain(s)/pour(s) to run or resume")
         inner = progress and workers == 1 and scheduler is None
@@ -763,7 +801,7 @@ def run_study(
     rjobs = []
     for s, c in spec.readings():
         cs = [x for x in cells if x.source == s and x.convention == c]
-        if not all(cell_path(out, x).exists() for x in cs):
+        if not cs or not all(cell_path(out, x).exists() for x in cs):
             continue
         rec = _read_json(reading_path(out, s, c))
         if rec is not None and rec.get("fingerprint") == _reading_fingerprint(spec, s, c, out):

@@ -291,12 +291,20 @@ class SimulatorSource:
 
         return sim.RestructureParams.from_dict(dict(self.params))
 
-    def chain_spec(self, phi: float, seed: int, calibration: str | None = None) -> Any:
+    def chain_spec(
+        self,
+        phi: float,
+        seed: int,
+        calibration: str | None = None,
+        amplitude: float | None = None,
+    ) -> Any:
         """The `sim.ChainSpec` of the chain at target `phi` with `seed` (validated).
 
         A source with a `CalibrationPlan` needs the table the study measured
-        (`calibration`, the path of ``DIR/calibration/NAME.json``); without it the spec
-        is built at the plan's first amplitude, which validates everything else."""
+        (`calibration`, the path of ``DIR/calibration/NAME.json``) or the amplitude
+        planned from it (`amplitude`, `validation.study.calibration.plan_amplitude`);
+        without either the spec is built at the plan's first amplitude, which validates
+        everything else."""
         import sim
 
         kw: dict[str, Any] = {
@@ -313,7 +321,9 @@ class SimulatorSource:
         if self.calibration is not None:
             kw.update(phi=phi, calibration=self.calibration)
         elif self.calibrate is not None:
-            if calibration is not None:
+            if amplitude is not None:
+                kw.update(amplitude=amplitude)
+            elif calibration is not None:
                 kw.update(phi=phi, calibration=calibration)
             else:
                 kw.update(amplitude=self.calibrate.amplitudes[0])
