@@ -13,7 +13,9 @@ is its own) which also measures the baseline: one numpy brute-force pass of all 
 minimum-image pair distances of N = 2200 points (counting contacts), best of 5. The
 machine may be shared: compare ratios, not seconds. Everything runs on one thread.
 
-Run: ``python benchmarks/bench_sim.py [--quick] [--sizes 500,2200] [--cycles K]``.
+Run: ``python benchmarks/bench_sim.py [--quick] [--sizes 500,2200] [--cycles K]
+[--mc-block K] [--parallel]`` (``--parallel``: two N = 2200 chains at once, one per
+core, against one alone: the aggregate throughput of chains in parallel).
 """
 
 from __future__ import annotations
@@ -54,10 +56,18 @@ def baseline(n: int = 2200, repeats: int = 5) -> tuple[float, float]:
 
 
 def mc_throughput(
-    p: sim.Packing, params: sim.RestructureParams, sweeps: int, generator: str | None = None
+    p: sim.Packing,
+    params: sim.RestructureParams,
+    sweeps: int,
+    generator: str | None = None,
+    block: int | None | str = "params",
 ) -> float:
     """Trial moves per CPU second of the MC kernel on the packing ``p`` as it is (with
-    the random stream ``generator``, default the one `sim.restructure` uses)."""
+    the random stream ``generator``, default the one `sim.restructure` uses, and trial
+    spheres drawn in blocks of ``block``: ``params.mc_block`` by default, None for a
+    uniform choice among all mobile spheres)."""
+    if block == "params":
+        block = params.mc_block
     comp = importlib.import_module("sim.engine.compression")
     from sim.engine.cells import make_grid
 
@@ -65,7 +75,10 @@ def mc_throughput(
     mobile = np.flatnonzero(~np.asarray(p.is_base)).astype(np.int64)
     skin = min(comp.MC_SKIN, min(p.lx, p.ly) / 3.0 - 1.0 - 1e-6)
     gi, gf = make_grid(p.lx, p.ly, pos[:, 2].min() - 0.5, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
-    perm = restructure_module._cell_order(pos, gi, gf)  # as `sim.restructure` runs it
+    if block is not None and mobile.size > block:  # as `sim.restructure` runs it
+        perm = restructure_module._tiled_order(pos, gi, gf, block)
+    else:
+        perm = restructure_module._cell_order(pos, gi, gf)
     inv = np.empty_like(perm)
     inv[perm] = np.arange(perm.size)
     pos = pos[perm]
@@ -85,6 +98,7 @@ def mc_throughput(
             1,
             skin,
             generator=generator,
+            block=block,
         )
 
     run(pos.copy(), 1)  # compile / cache load
@@ -108,6 +122,11 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
     phi_dep = float(sim.volume_fraction(p))
     rate_dep = mc_throughput(p, params, mc_sw, generator="xoshiro256**")
     rate_dep_mt = mc_throughput(p, params, mc_sw, generator="mt19937")
+    # and with the uniform choice among all mobile spheres (one block, as N <= mc_block)
+    n_mob = int(np.count_nonzero(~np.asarray(p.is_base)))
+    rate_dep_uni = (
+        mc_throughput(p, params, mc_sw, block=None) if n_mob > params.mc_block else rate_dep
+    )
     p = sim.restructure(p, params, seed=[seed, 0])  # warm-up (and numba compile)
     tot = cpu = dil = mc = drop = 0.0
     unstable = []
@@ -146,8 +165,42 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
         phi_deposit=phi_dep,
         mc_rate_deposit=rate_dep,
         mc_rate_deposit_mt=rate_dep_mt,
+        mc_rate_deposit_uniform=rate_dep_uni,
         peak_bytes=peak,
     )
+
+
+def cycles_only(n: int, cycles: int, params: sim.RestructureParams, seed: int) -> dict:
+    """Wall seconds of ``cycles`` cycles of one chain at N (after a warm-up cycle)."""
+    side = 10.0 * math.sqrt(n / 2200.0)
+    p = sim.restructure(sim.deposit(n, lx=side, ly=side, seed=seed), params, seed=[seed, 0])
+    t0 = time.perf_counter()
+    for c in range(cycles):
+        p = sim.restructure(p, params, seed=[seed, c + 1])
+    return {"wall": time.perf_counter() - t0, "cycles": cycles}
+
+
+def parallel_chains(n: int, cycles: int, extra: list[str]) -> tuple[float, float]:
+    """Cycles per second of one chain alone, and of two chains run at once in two
+    processes (both cores): the throughput of chains in parallel, the way
+    `bridgestat simulate --workers 2`, `run_ensemble` and `bridgestat study --workers 2`
+    use the machine."""
+
+    def launch(seed: int) -> subprocess.Popen:
+        cmd = [sys.executable, __file__, "--chain", str(n), "--cycles", str(cycles)]
+        cmd += ["--seed", str(seed)] + extra
+        return subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+
+    def result(pr: subprocess.Popen) -> dict:
+        out, _ = pr.communicate()
+        return json.loads(out.strip().splitlines()[-1])
+
+    one = result(launch(1))
+    pair = [launch(1), launch(2)]  # each times its own cycles (not start-up, deposit)
+    both = [result(pr) for pr in pair]
+    rate_one = one["cycles"] / one["wall"]
+    rate_two = sum(r["cycles"] / r["wall"] for r in both)
+    return rate_one, rate_two
 
 
 def main() -> None:
@@ -161,9 +214,25 @@ def main() -> None:
         help="the MC compression's random stream in the cycles (sim.engine.compression."
         "GENERATORS; default the one sim.restructure uses), to compare streams",
     )
+    ap.add_argument(
+        "--mc-block",
+        type=int,
+        default=None,
+        help="RestructureParams.mc_block of the cycles (default 8192; a huge value gives "
+        "the uniform choice of trial spheres at every N)",
+    )
+    ap.add_argument(
+        "--parallel",
+        action="store_true",
+        help="also measure two N = 2200 chains run at once (both cores) against one alone",
+    )
     ap.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--chain", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--seed", type=int, default=1, help=argparse.SUPPRESS)
     args = ap.parse_args()
     params = sim.RestructureParams()
+    if args.mc_block is not None:
+        params = sim.RestructureParams(mc_block=args.mc_block)
     comp = importlib.import_module("sim.engine.compression")
     if args.mc_generator is not None:
         if args.mc_generator not in comp.GENERATORS:
@@ -171,6 +240,9 @@ def main() -> None:
         comp.MC_GENERATOR = args.mc_generator
     if args.one is not None:
         print(json.dumps(bench(args.one, args.cycles, params)))
+        return
+    if args.chain is not None:
+        print(json.dumps(cycles_only(args.chain, args.cycles, params, args.seed)))
         return
     if args.sizes:
         sizes = [int(s) for s in args.sizes.split(",")]
@@ -192,7 +264,8 @@ def main() -> None:
     for n in sizes:
         out = subprocess.run(
             [sys.executable, __file__, "--one", str(n), "--cycles", str(cycles)]
-            + ([] if args.mc_generator is None else ["--mc-generator", args.mc_generator]),
+            + ([] if args.mc_generator is None else ["--mc-generator", args.mc_generator])
+            + ([] if args.mc_block is None else ["--mc-block", str(args.mc_block)]),
             check=True,
             capture_output=True,
             text=True,
@@ -212,7 +285,16 @@ def main() -> None:
             f"{r['baseline_cpu'] * 1e3:.0f} ms CPU; deposit {r['t_deposit']:.2f} s; "
             f"rounds {r['rounds']}; unstable {r['unstable']}; MC on the deposit (Phi "
             f"{r['phi_deposit']:.3f}): {r['mc_rate_deposit']:.3g} trial moves / CPU s "
-            f"(xoshiro256**), {r['mc_rate_deposit_mt']:.3g} (Mersenne Twister)"
+            f"(xoshiro256**), {r['mc_rate_deposit_mt']:.3g} (Mersenne Twister), "
+            f"{r['mc_rate_deposit_uniform']:.3g} (uniform choice of the trial sphere, "
+            f"no blocks; the same figure when N <= mc_block = {params.mc_block})"
+        )
+    if args.parallel:
+        extra = [] if args.mc_block is None else ["--mc-block", str(args.mc_block)]
+        one, two = parallel_chains(2200, max(10, 5 * cycles), extra)
+        print(
+            f"chains in parallel (N = 2200): one chain {one:.2f} cycles/s, two at once "
+            f"{two:.2f} cycles/s together = {two / one:.2f} x one (2 cores: at most 2)"
         )
     if len(rows) >= 2:
         ns = np.array([r["n"] for r in rows], dtype=float)

@@ -176,7 +176,9 @@ def matching_calibration(
     want = json.loads(json.dumps(params.to_dict()))
     want.pop("amplitude", None)
     checks = [("n", n, table.n), ("lx", float(lx), table.lx), ("ly", float(ly), table.ly)]
-    checks += [(f"params.{k}", v, table.params.get(k)) for k, v in want.items()]
+    # a field added to RestructureParams after the table was measured has its default
+    defaults = json.loads(json.dumps(RestructureParams(amplitude=params.amplitude).to_dict()))
+    checks += [(f"params.{k}", v, table.params.get(k, defaults.get(k))) for k, v in want.items()]
     for name, mine, theirs in checks:
         if mine != theirs:
             raise ValueError(

@@ -34,6 +34,17 @@ selectable, `GENERATORS`). The chain is the same in law (same proposal, same
 acceptance rule); the numbers differ. One thread: the stream does not depend on the
 thread count.
 
+**Blocks.** With more than ``block`` mobile spheres (`sim.RestructureParams.mc_block`,
+default 8192), the mobile spheres are taken in cell order (the order of ``pos``, which
+the caller sorts by cell) and cut into blocks of ``block``; each sweep draws a random
+order of the blocks (Fisher-Yates from the same stream) and gives each block as many
+trials as it has spheres, each trial picking a sphere of the block uniformly. The
+choice of sphere never depends on the state, so every trial is a single-sphere
+Metropolis move and the stationary law is unchanged; a block's positions, references
+and lists (~2 MB at 8192 spheres) stay in cache instead of each trial missing it. With
+at most ``block`` mobile spheres there is one block and the stream is exactly the one
+of a uniform choice among all of them.
+
 **Memory layout.** Each sphere's position and reference sit in one 64-byte row of a
 work array, and each list row starts with its length, so that a trial touches about one
 cache line per sphere involved (this matters for N ~ 10^5, whose arrays outgrow the
@@ -190,6 +201,7 @@ def mc_compress(
     list_start: int = MC_LIST_START,
     *,
     generator: str | None = None,
+    block: int | None = None,
 ) -> tuple[int, int, int, int]:
     """The Metropolis compression (module docstring) on the grid ``(gi, gf)`` (cell
     sides ``>= 1 + skin``; lists of initial capacity ``list_start``). Moves ``pos`` in
@@ -202,21 +214,45 @@ def mc_compress(
     the Metropolis uniform); or ``"mt19937"``, numba's global Mersenne Twister seeded
     with ``seed`` (sphere, three displacements and the uniform for every trial), the
     stream of earlier versions, kept for the comparison of the two chains. Both draw
-    the same move distribution and acceptance rule: the chains agree in law."""
+    the same move distribution and acceptance rule: the chains agree in law.
+
+    ``block`` (default: one block, whatever the size): trial spheres are drawn block by
+    block (module docstring) when there are more mobile spheres than that."""
     gen = MC_GENERATOR if generator is None else generator
     if gen not in GENERATORS:
         raise ValueError(f"mc_compress: generator must be one of {GENERATORS}, got {gen!r}")
     if mobile.shape[0] >= 2**32:
         raise ValueError("mc_compress: at most 2^32 - 1 mobile spheres")
     legacy = gen == "mt19937"
+    nm = int(mobile.shape[0])
+    if block is not None and (isinstance(block, bool) or int(block) != block or block < 1):
+        raise ValueError(f"mc_compress: block must be an integer >= 1, got {block!r}")
+    if block is None or nm <= block:
+        block = max(nm, 1)
+    else:
+        mobile = np.sort(mobile)  # cell order: a block is a region of space
     state = stream_state(0 if legacy else seed)
     args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, state, legacy)
-    return _mc_kernel(*args, skin, list_start)
+    return _mc_kernel(*args, skin, list_start, int(block))
 
 
 @njit(cache=True)
 def _mc_kernel(
-    pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, state, legacy, skin, list_start
+    pos,
+    mobile,
+    gi,
+    gf,
+    delta,
+    temp,
+    sweeps,
+    window,
+    tol,
+    seed,
+    state,
+    legacy,
+    skin,
+    list_start,
+    block,
 ):
     """`mc_compress` (``legacy``: numba's global generator seeded with ``seed``; else the
     xoshiro256** stream with state ``state``, advanced in place)."""
@@ -258,76 +294,89 @@ def _mc_kernel(
     for a in range(nm):
         zsum += W[mobile[a], _X + 2]
     z_ref = zsum / max(nm, 1)
+    nblocks = (nm + block - 1) // block
+    border = np.arange(max(nblocks, 1))
     for sw in range(sweeps):
-        for _t in range(nm):
-            if legacy:
-                i = mobile[np.random.randint(0, nm)]
-                dx = delta * (np.random.random() - 0.5)
-                dy = delta * (np.random.random() - 0.5)
-                dz = delta * (np.random.random() - 0.5)
-                u = np.random.random()
-            else:
-                i = mobile[below(state, nm)]
-                dx = delta * (uniform(state) - 0.5)
-                dy = delta * (uniform(state) - 0.5)
-                dz = delta * (uniform(state) - 0.5)
-                u = 0.0
-            tried += 1
-            z = W[i, _X + 2] + dz
-            if z < 0.5:
-                continue
-            if dz > 0.0:
-                if not legacy:
-                    u = uniform(state)
-                if u >= math.exp(-dz / temp):
+        if nblocks > 1:  # a random order of the blocks for this sweep (Fisher-Yates)
+            for k in range(nblocks - 1, 0, -1):
+                r = np.random.randint(0, k + 1) if legacy else below(state, k + 1)
+                tmp = border[k]
+                border[k] = border[r]
+                border[r] = tmp
+        for bi in range(nblocks):
+            lo = border[bi] * block
+            size = min(nm - lo, block)
+            for _t in range(size):
+                if legacy:
+                    i = mobile[lo + np.random.randint(0, size)]
+                    dx = delta * (np.random.random() - 0.5)
+                    dy = delta * (np.random.random() - 0.5)
+                    dz = delta * (np.random.random() - 0.5)
+                    u = np.random.random()
+                else:
+                    i = mobile[lo + below(state, size)]
+                    dx = delta * (uniform(state) - 0.5)
+                    dy = delta * (uniform(state) - 0.5)
+                    dz = delta * (uniform(state) - 0.5)
+                    u = 0.0
+                tried += 1
+                z = W[i, _X + 2] + dz
+                if z < 0.5:
                     continue
-            x = wrap_coord(W[i, _X] + dx, lx)
-            y = wrap_coord(W[i, _X + 1] + dy, ly)
-            ex = min_image(x - W[i, _R], hx, lx)
-            ey = min_image(y - W[i, _R + 1], hy, ly)
-            ez = z - W[i, _R + 2]
-            e2 = ex * ex + ey * ey + ez * ez
-            if e2 > half2 and (
-                W[i, _X] != W[i, _R] or W[i, _X + 1] != W[i, _R + 1] or W[i, _X + 2] != W[i, _R + 2]
-            ):
-                if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
-                    while not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
-                        nbl = _grown(nbl, n, bound)
-                        if nbl.shape[0] == 0:
-                            return -1, 0, 0, 0
-                rerefs += 1
+                if dz > 0.0:
+                    if not legacy:
+                        u = uniform(state)
+                    if u >= math.exp(-dz / temp):
+                        continue
+                x = wrap_coord(W[i, _X] + dx, lx)
+                y = wrap_coord(W[i, _X + 1] + dy, ly)
                 ex = min_image(x - W[i, _R], hx, lx)
                 ey = min_image(y - W[i, _R + 1], hy, ly)
                 ez = z - W[i, _R + 2]
                 e2 = ex * ex + ey * ey + ez * ez
-            hit = False
-            if e2 > half2:
-                # a trial longer than skin / 2 (delta > skin / sqrt(3)): every sphere
-                # within 1 of it has its reference within 1 + skin / 2
-                hit = _overlaps_by_reference(i, x, y, z, W, rcl, rescan2, cells)
-            else:
-                for b in range(1, nbl[i, 0] + 1):
-                    j = nbl[i, b]
-                    qx = min_image(x - W[j, _X], hx, lx)
-                    qy = min_image(y - W[j, _X + 1], hy, ly)
-                    qz = z - W[j, _X + 2]
-                    if qx * qx + qy * qy + qz * qz < 1.0:
-                        hit = True
-                        break
-            if hit:
-                continue
-            W[i, _X] = x
-            W[i, _X + 1] = y
-            W[i, _X + 2] = z
-            acc += 1
-            if e2 > half2:
-                # keep every sphere within skin / 2 of its reference
-                if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
-                    while not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
-                        nbl = _grown(nbl, n, bound)
-                        if nbl.shape[0] == 0:
-                            return -1, 0, 0, 0
-                rerefs += 1
+                if e2 > half2 and (
+                    W[i, _X] != W[i, _R]
+                    or W[i, _X + 1] != W[i, _R + 1]
+                    or W[i, _X + 2] != W[i, _R + 2]
+                ):
+                    if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+                        while not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
+                            nbl = _grown(nbl, n, bound)
+                            if nbl.shape[0] == 0:
+                                return -1, 0, 0, 0
+                    rerefs += 1
+                    ex = min_image(x - W[i, _R], hx, lx)
+                    ey = min_image(y - W[i, _R + 1], hy, ly)
+                    ez = z - W[i, _R + 2]
+                    e2 = ex * ex + ey * ey + ez * ez
+                hit = False
+                if e2 > half2:
+                    # a trial longer than skin / 2 (delta > skin / sqrt(3)): every sphere
+                    # within 1 of it has its reference within 1 + skin / 2
+                    hit = _overlaps_by_reference(i, x, y, z, W, rcl, rescan2, cells)
+                else:
+                    for b in range(1, nbl[i, 0] + 1):
+                        j = nbl[i, b]
+                        qx = min_image(x - W[j, _X], hx, lx)
+                        qy = min_image(y - W[j, _X + 1], hy, ly)
+                        qz = z - W[j, _X + 2]
+                        if qx * qx + qy * qy + qz * qz < 1.0:
+                            hit = True
+                            break
+                if hit:
+                    continue
+                W[i, _X] = x
+                W[i, _X + 1] = y
+                W[i, _X + 2] = z
+                acc += 1
+                if e2 > half2:
+                    # keep every sphere within skin / 2 of its reference
+                    if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+                        while not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
+                            nbl = _grown(nbl, n, bound)
+                            if nbl.shape[0] == 0:
+                                return -1, 0, 0, 0
+                    rerefs += 1
         done = sw + 1
         if window > 0 and done % window == 0:
             zsum = 0.0

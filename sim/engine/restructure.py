@@ -95,6 +95,16 @@ class RestructureParams:
     - `mc_sweeps`: maximum number of MC sweeps (``N_mobile`` trials each, ``>= 0``).
     - `mc_stop_window`, `mc_stop_tol`: stop the MC early when the mean mobile height
       falls by less than `mc_stop_tol` over `mc_stop_window` sweeps (0 disables).
+    - `mc_block`: how the MC picks its trial spheres. With ``N_mobile <= mc_block`` (the
+      default 8192 covers the paper's N = 2200), every trial picks a mobile sphere
+      uniformly at random. Larger packings are cut into blocks of `mc_block` spheres
+      (compact tiles of cell columns: neighbours in space), and each sweep visits the blocks in a
+      random order, giving each block as many trials as it has spheres, each one a
+      sphere of that block drawn uniformly. Every trial is still a single-sphere
+      Metropolis move with a state-independent choice of sphere, so the chain keeps
+      the same stationary law; only the order of the trials within a sweep changes.
+      A block's working set (~2 MB at 8192) stays in cache, which triples the trial
+      rate at N = 10^5 (`sim.engine.compression`).
     - `drop_step`: largest move of one sphere in one round of the drop and roll
       (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
       barely depend on it (ALGORITHMS.md section 5). Capped at
@@ -127,6 +137,7 @@ class RestructureParams:
     mc_sweeps: int = 300
     mc_stop_window: int = 0
     mc_stop_tol: float = 1e-4
+    mc_block: int = 8192
     drop_step: float = 0.05
     contact_tol: float = 1e-6
     max_rounds: int = 20000
@@ -164,6 +175,7 @@ class RestructureParams:
         integer("mc_sweeps", 0)
         integer("mc_stop_window", 0)
         num("mc_stop_tol", 0.0, False)
+        integer("mc_block", 1)
         num("drop_step", 0.0, True)
         num("contact_tol", 0.0, False)
         integer("max_rounds", 1)
@@ -349,6 +361,22 @@ def _cell_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray) -> np.ndarray:
     return np.argsort((ix * ny + iy) * nz + iz, kind="stable")
 
 
+def _tiled_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, per_tile: int) -> np.ndarray:
+    """Permutation sorting the spheres by square tiles of cell columns holding about
+    ``per_tile`` spheres each, then by cell within a tile: consecutive spheres are
+    neighbours in space in x and y alike (cell order alone makes strips one column
+    wide), so that a block of the MC's trial spheres is a compact region."""
+    nx, ny, nz = (int(v) for v in gi)
+    per_column = max(len(pos) / (nx * ny), 1.0)
+    side = max(1, int(round(math.sqrt(per_tile / per_column))))
+    ix = np.clip((pos[:, 0] / gf[3]).astype(np.int64), 0, nx - 1)
+    iy = np.clip((pos[:, 1] / gf[4]).astype(np.int64), 0, ny - 1)
+    iz = np.clip(np.floor((pos[:, 2] - gf[2]) / gf[5]).astype(np.int64), 0, nz - 1)
+    tiles_y = -(-ny // side)
+    tile = (ix // side) * tiles_y + iy // side
+    return np.lexsort(((ix * ny + iy) * nz + iz, tile))
+
+
 def _check_size(n: int, pos: np.ndarray, lx: float, ly: float, p: RestructureParams) -> None:
     """Refuse (`SystemSizeError`) a cycle whose cell lists would not fit in memory: the
     dilated column is ``1 + A`` times higher and the MC grid has cells of side ~1."""
@@ -421,7 +449,10 @@ def restructure(
         gi_mc, gf_mc = make_grid(lx, ly, zmin, zmc, 1.0 + skin + 1e-9)
         # the MC runs on the spheres sorted by cell (neighbours close in memory); the
         # same physical sphere is drawn for each trial, so the result is unchanged
-        perm = _cell_order(pos, gi_mc, gf_mc)
+        if mobile.size > params.mc_block:  # blocks of trial spheres: compact tiles
+            perm = _tiled_order(pos, gi_mc, gf_mc, params.mc_block)
+        else:
+            perm = _cell_order(pos, gi_mc, gf_mc)
         inv = np.empty_like(perm)
         inv[perm] = np.arange(perm.size)
         pos_mc = pos[perm]
@@ -437,6 +468,7 @@ def restructure(
             params.mc_stop_tol,
             s_mc,
             skin,
+            block=params.mc_block,
         )
         pos[perm] = pos_mc
         if acc < 0:

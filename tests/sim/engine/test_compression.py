@@ -60,3 +60,77 @@ def test_list_capacity_bound():
     """((3 + s) / (1 - s))^3 + 1: at s = 0.4, (3.4 / 0.6)^3 = 181.96 -> 182 (references
     >= 0.6 apart)."""
     assert comp.list_capacity(0.4) == 182
+
+
+def _run_block(pos, mobile, block, seed=7, sweeps=40, skin=0.4):
+    q = pos.copy()
+    gi, gf = make_grid(6.0, 6.0, q[:, 2].min() - 0.5, q[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
+    out = comp.mc_compress(q, mobile, gi, gf, 0.1, 0.02, sweeps, 0, 0.0, seed, skin, block=block)
+    return q, out
+
+
+def test_one_block_is_the_uniform_choice(dilated):
+    """With at least as many spheres per block as mobile spheres, the trials and the
+    stream are those of a uniform choice among all of them, bit for bit."""
+    pos, mobile = dilated
+    ref, out = _run_block(pos, mobile, None)
+    for block in (mobile.size, mobile.size + 1, 10**9):
+        q, o = _run_block(pos, mobile, block)
+        assert o == out and np.array_equal(q, ref), block
+
+
+def test_blocks_keep_hard_spheres_and_are_reproducible(dilated):
+    """Blocks of 32 (9 blocks): no overlaps, as many trials, the same result for the same
+    seed and whatever the list skin (the lists never decide the outcome), another
+    result than the uniform choice (the trials come in another order)."""
+    pos, mobile = dilated
+    uni, out_u = _run_block(pos, mobile, None)
+    q, out = _run_block(pos, mobile, 32)
+    assert out[1] == out_u[1] == 40 * mobile.size and out[0] > 0
+    assert _min_distance(q) >= 1.0 - 1e-9 and q[:, 2].min() >= 0.5
+    q2, out2 = _run_block(pos, mobile, 32)
+    assert out2 == out and np.array_equal(q2, q)
+    q3, out3 = _run_block(pos, mobile, 32, skin=0.1)
+    assert out3[:3] == out[:3] and np.array_equal(q3, q)
+    assert not np.array_equal(q, uni)
+    with pytest.raises(ValueError, match="block"):
+        _run_block(pos, mobile, 0)
+
+
+def _floor_heights(block, seeds):
+    """Heights above the floor of 20 spheres in a 30 x 30 d cell at T = 0.1 (dilute: a
+    sphere has ~0.07 others within 1 d laterally), sampled after every 30 sweeps."""
+    rng = np.random.default_rng(0)
+    n = 20
+    pos = np.column_stack([rng.uniform(0, 30, n), rng.uniform(0, 30, n), np.full(n, 0.6)])
+    mobile = np.arange(n, dtype=np.int64)
+    gi, gf = make_grid(30.0, 30.0, 0.0, 3.0, 1.4 + 1e-9)
+    # spread them out first: no two within 1 d
+    while True:
+        d = pos[:, None, :2] - pos[None, :, :2]
+        r = np.sqrt((d**2).sum(-1)) + np.eye(n) * 9
+        if r.min() > 1.2:
+            break
+        pos[np.argmin(r.min(axis=1)), :2] = rng.uniform(0, 30, 2)
+    z = []
+    for s in seeds:
+        comp.mc_compress(pos, mobile, gi, gf, 0.3, 0.1, 30, 0, 0.0, s, 0.4, block=block)
+        z.append(pos[:, 2] - 0.5)
+    return np.concatenate(z[20:])
+
+
+def test_blocks_sample_the_boltzmann_law():
+    """The stationary law is unchanged by blocks: heights of nearly free spheres above
+    the floor are exponential with mean T = 0.1. 380 samples of 20 spheres (every 30
+    sweeps of moves of side 0.3, after 600 sweeps of burn-in): the mean is within 4
+    standard errors (T / sqrt(7600): the lag-1 correlation of the samples is ~0.07 at
+    this spacing, 0.33 at 10 sweeps) of T,
+    with blocks of 3 (7 blocks) as with the uniform choice, and the two agree within
+    4 standard errors of their difference."""
+    seeds = list(range(400))
+    zu = _floor_heights(None, seeds)
+    zb = _floor_heights(3, seeds)
+    se = 0.1 / np.sqrt(zu.size)
+    assert abs(zu.mean() - 0.1) < 4 * se, zu.mean()
+    assert abs(zb.mean() - 0.1) < 4 * se, zb.mean()
+    assert abs(zu.mean() - zb.mean()) < 4 * np.sqrt(2) * se

@@ -85,9 +85,9 @@ def test_generator_is_validated():
         )
 
 
-def _chain(seed, cycles, burn):
+def _chain(seed, cycles, burn, pr=None):
     p = sim.deposit(1000, lx=6.7, ly=6.7, seed=11)
-    pr = sim.RestructureParams()
+    pr = sim.RestructureParams() if pr is None else pr
     obs = []
     for c in range(burn + cycles):
         p, info = sim.restructure(p, pr, seed=[seed, c], return_info=True)
@@ -124,5 +124,27 @@ def test_new_stream_gives_the_same_steady_state(monkeypatch):
     m_old, se_old = _block_stats(old, nblocks)
     z = (m_new - m_old) / np.sqrt(se_new**2 + se_old**2)
     msg = f"new {m_new} +- {se_new}, old {m_old} +- {se_old}, z {z}"
+    print(msg)
+    assert np.all(np.abs(z) < 2.94), msg
+
+
+@pytest.mark.slow
+def test_mc_blocks_give_the_same_steady_state():
+    """Trial spheres drawn block by block (`RestructureParams.mc_block`; here 125 spheres
+    per block, 8 blocks of compact tiles, as a 10^5-sphere packing has 13 of 8192) against
+    the uniform choice: two N = 1000 chains with independent seeds, compared as in
+    `test_new_stream_gives_the_same_steady_state` (20 cycles of burn-in, 160 cycles in 16
+    blocks, two-sample z on Z, bulk Phi and the fraction in mutual pairs, |z| < 2.94 each
+    for 1 % family-wise)."""
+    burn, cycles, nblocks = 20, 160, 16
+    blocked = _chain(3, cycles, burn, sim.RestructureParams(mc_block=125))
+    uniform = _chain(4, cycles, burn)
+    for series in (blocked, uniform):
+        for k in range(3):
+            assert 2 * sim.autocorrelation_time(series[:, k]) <= cycles // nblocks
+    m_b, se_b = _block_stats(blocked, nblocks)
+    m_u, se_u = _block_stats(uniform, nblocks)
+    z = (m_b - m_u) / np.sqrt(se_b**2 + se_u**2)
+    msg = f"blocks {m_b} +- {se_b}, uniform {m_u} +- {se_u}, z {z}"
     print(msg)
     assert np.all(np.abs(z) < 2.94), msg
