@@ -353,7 +353,11 @@ def infer_supports(
         bad = (pairs < 0) | (pairs >= n) | (pairs[:, :1] == pairs[:, 1:])
         if np.any(bad):
             r = int(np.argwhere(bad)[0][0])
-            raise ValueError(f"infer_supports: contact_pairs[{r}] = {pairs[r].tolist()} invalid")
+            raise ValueError(
+                f"infer_supports: contact_pairs[{r}] = {pairs[r].tolist()} invalid: a row "
+                f"holds two distinct sphere indices of the packing, 0 to {n - 1} (0-based "
+                "positions in the packing, not the file's particle ids: the readers map ids)"
+            )
         if contact_forces is None:
             forces = np.zeros(pairs.shape[0])
         else:

@@ -290,6 +290,8 @@ def _analyze_foreign(path: Path, options: AnalysisOptions) -> ConfigAnalysis:
             columns=options.contact_columns,
             force_column=options.force_column,
             forces=True if options.force_column is not None else None,
+            frame=options.frame,
+            timestep=frame.info.get("timestep"),
         )
     choice = choose_base(
         frame,

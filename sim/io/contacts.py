@@ -43,12 +43,28 @@ class _ContactTable:
         return len(self.names)
 
 
-def _read_table(path: str, frame: int) -> _ContactTable:
+def _by_timestep(path: str, lines: list[str], starts: list[int], timestep: str) -> int:
+    """The frame of a multi-frame local dump whose TIMESTEP is ``timestep``."""
+    found = [i0 for i0 in starts if i0 + 1 < len(lines) and lines[i0 + 1].strip() == timestep]
+    if not found:
+        have = [lines[i0 + 1].strip() for i0 in starts if i0 + 1 < len(lines)]
+        shown = ", ".join(have[:8]) + (", ..." if len(have) > 8 else "")
+        raise FormatError(
+            f"{path}: no frame at timestep {timestep} (the particle frame's); its "
+            f"{len(have)} frame(s) are at timesteps {shown}"
+        )
+    return found[-1]
+
+
+def _read_table(path: str, frame: int, timestep: str | None = None) -> _ContactTable:
     lines = _open_lines(path)
     names: list[str] | None = None
     if any(ln.startswith("ITEM: TIMESTEP") for ln in lines[:5]):
         starts = _lammps_frames(path, lines)
-        i0 = _pick(path, starts, frame)
+        if timestep is not None and len(starts) > 1:
+            i0 = _by_timestep(path, lines, starts, timestep)
+        else:
+            i0 = _pick(path, starts, frame) if len(starts) > 1 else starts[0]
         count, i, _ = _lammps_header(path, lines, i0, "ENTRIES")
         if i >= len(lines) or not lines[i].startswith("ITEM: ENTRIES"):
             raise FormatError(f"{path}:{i + 1}: truncated file or missing 'ITEM: ENTRIES' header")
@@ -230,8 +246,14 @@ def read_contact_list(
     force_column: int | str | None = None,
     frame: int = -1,
     forces: bool | None = None,
+    timestep: str | int | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Contact pairs and, when asked or available, their normal forces.
+
+    A multi-frame LAMMPS local dump is read at frame `frame` (Python index, default the
+    last), or, when `timestep` is given (the particle frame's TIMESTEP), at the frame of
+    that timestep (a named error when there is none), so that particles and contacts
+    are of the same instant. A single-frame file is read whatever its timestep.
 
     ``forces=True``: the force column is required (`read_contact_forces`);
     ``forces=False``: forces are not read (`read_contacts`); ``forces=None`` (default):
@@ -240,7 +262,7 @@ def read_contact_list(
     """
     path = os.fspath(path)
     ids = np.asarray(ids, dtype=np.int64)
-    table = _read_table(path, frame)
+    table = _read_table(path, frame, None if timestep is None else str(timestep).strip())
     sel = _id_columns(table, ids, columns)
     fcol = None
     if forces is not False:

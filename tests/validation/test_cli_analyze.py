@@ -295,3 +295,40 @@ def test_analyze_checks_outputs_before_work(tmp_path, capsys, monkeypatch):
     assert sorted(x.name for x in tmp_path.iterdir()) == ["a_file", "pour.dump", "res", "t.dump"]
     assert main(["analyze", str(dump), "--out", str(nested)]) == 0
     assert (nested / "summary.json").exists()
+
+
+def test_analyze_frame_takes_the_contacts_of_the_same_timestep(tmp_path, capsys):
+    """`--frame K` of a multi-frame particle dump reads the contact frame of the same
+    TIMESTEP from a multi-frame local dump (not its last frame), and a multi-frame
+    contact file without that timestep is a named error."""
+    p = _two_bridges()
+    ids = 1 + np.arange(p.n)
+    dump = tmp_path / "pour.dump"
+    write_lammps_dump(dump, p, ids=ids, frames=2)  # timesteps 0 and 1000
+    pairs = ids[sim.contacts(p, tol=1e-9)]
+    one = tmp_path / "one.local"
+    write_local_dump(one, pairs)
+    frame0 = one.read_text().replace("ITEM: TIMESTEP\n1000\n", "ITEM: TIMESTEP\n0\n", 1)
+    # timestep 0: the true contacts; timestep 1000: the first six pairs missing
+    late = tmp_path / "late.local"
+    write_local_dump(late, pairs[6:])
+    both = tmp_path / "both.local"
+    both.write_text(frame0 + late.read_text())
+    out0 = tmp_path / "r0"
+    argv = ["analyze", str(dump), "--contacts", str(both), "--frame", "0", "--out", str(out0)]
+    assert main(argv) == 0
+    assert json.loads((out0 / "summary.json").read_text())["n_bridges"] == 2
+    out1 = tmp_path / "r1"
+    assert main([*argv[:4], "--frame", "1", "--out", str(out1)]) == 0
+    assert json.loads((out1 / "summary.json").read_text())["n_bridges"] != 2
+    other = tmp_path / "other.local"
+    other.write_text(
+        frame0.replace("ITEM: TIMESTEP\n0\n", "ITEM: TIMESTEP\n7\n")
+        + frame0.replace("ITEM: TIMESTEP\n0\n", "ITEM: TIMESTEP\n8\n")
+    )
+    out2 = tmp_path / "r2"
+    assert (
+        main(["analyze", str(dump), "--contacts", str(other), "--frame", "0", "--out", str(out2)])
+        == 2
+    )
+    assert "no frame at timestep 0" in capsys.readouterr().err and not out2.exists()

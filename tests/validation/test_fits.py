@@ -116,6 +116,28 @@ def test_thvar_stationary_and_full(rng):
     assert abs(st.params["a"] - 0.55) > 10 * st.stderr["a"]
 
 
+def test_thvar_parameter_at_its_bound_is_flagged(rng):
+    """A profile falling as 1 / s (what thin DEM data gave) sends a to its bound 1e3
+    with sigma_eq^2 along the ridge sigma_eq^2 / a = const: the fit says so
+    (`Fit.at_bound`), and the estimates made from it are poor fits with the reason in
+    their notes; a profile of the model itself has no parameter at a bound."""
+    from validation.fits.bootstrap import _estimates_from
+
+    s = np.arange(1.0, 15.0)
+    y = 0.1 / s
+    f = fits.fit_thvar(s, y, 0.01 * y, form="stationary")
+    assert f.params["a"] == pytest.approx(1e3, rel=1e-6)
+    assert f.at_bound == ("a",)
+    est = _estimates_from(f, np.zeros((0, 2)))
+    assert est["a"].at_bound and est["a"].poor_fit and "bound" in est["a"].notes
+    assert not est["sigma_eq2"].at_bound
+    assert est["a"].to_dict()["at_bound"] is True
+    truth = thvar_stationary(s, 0.093, 0.55)
+    g = fits.fit_thvar(s, truth * (1 + 0.03 * rng.standard_normal(s.size)), 0.03 * truth)
+    assert g.at_bound == ()
+    assert not _estimates_from(g, np.zeros((0, 2)))["a"].poor_fit
+
+
 def test_s_of_n_mapping():
     assert np.array_equal(fits.s_of_n([2, 3]), [1.0, 2.0])
     assert np.array_equal(fits.s_of_n([2, 3], s_offset=0), [2.0, 3.0])

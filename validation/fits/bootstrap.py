@@ -129,18 +129,25 @@ def _estimates_from(
         se_b = float(np.std(ok, ddof=1)) if ok.size >= 2 else float("nan")
         se_a = float(fit.stderr.get(k, np.nan))
         name = (names or {}).get(k, k)
+        bound = k in fit.at_bound
+        note = notes
+        if bound:
+            note = (note + "; " if note else "") + (
+                f"{k} = {fit.params[k]:g} is at a bound of the fit: not constrained by the data"
+            )
         out[name] = Estimate(
             name=name,
             value=float(fit.params[k]),
             stderr=se_b if np.isfinite(se_b) else se_a,
             method=fit.method,
             quality=fit.quality,
-            poor_fit=fit.quality.is_poor(),
+            poor_fit=fit.quality.is_poor() or bound,
+            at_bound=bound,
             n_used=fit.n_used,
             stderr_analytic=se_a,
             stderr_bootstrap=se_b,
             n_boot=int(reps.shape[0]),
             n_boot_failed=int(reps.shape[0] - ok.size),
-            notes=notes,
+            notes=note,
         )
     return out

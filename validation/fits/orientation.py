@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -210,7 +210,20 @@ def fit_thvar(
         n_used=int(s.size),
         method=f"weighted curve_fit of Thvar ({form}) to <Theta^2>(s)",
         extra={"s": s, "var": y, "se": sy},
+        at_bound=at_bounds(names, popt, bounds),
     )
+
+
+def at_bounds(names: Sequence[str], values: Any, bounds: tuple[Any, Any]) -> tuple[str, ...]:
+    """The parameters within a relative 1e-6 of a finite bound (curve_fit's ``bounds``):
+    a fit that ends there was stopped by the bound, not by the data."""
+    out = []
+    for name, v, lo, hi in zip(names, values, bounds[0], bounds[1], strict=True):
+        for b in (lo, hi):
+            if np.isfinite(b) and abs(v - b) <= 1e-6 * abs(b):
+                out.append(name)
+                break
+    return tuple(out)
 
 
 #: readings of "the variance of the mean angle" per size (figvar), see `angle_moment_profile`

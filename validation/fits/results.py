@@ -61,6 +61,8 @@ class Fit:
     - `n_used`: samples (or points) the fit used.
     - `method`: what was done, in words (truncation, range, weights).
     - `extra`: anything the figures need (histograms, fitted curve inputs).
+    - `at_bound`: names of parameters that ended on a bound of a bounded fit (the
+      data did not constrain them there; their analytic errors mean nothing).
     """
 
     params: dict[str, float]
@@ -69,6 +71,7 @@ class Fit:
     n_used: int
     method: str
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+    at_bound: tuple[str, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,7 +81,8 @@ class Estimate:
     ``stderr`` is the bootstrap standard error over configurations where a bootstrap
     was run (``stderr_bootstrap``), else the analytic one (``stderr_analytic``).
     ``n_boot_failed`` counts bootstrap replicates on which the estimator failed.
-    ``poor_fit`` is set when the chi^2 p-value is below `POOR_FIT_P_VALUE`.
+    ``poor_fit`` is set when the chi^2 p-value is below `POOR_FIT_P_VALUE`, or when
+    the parameter ended on a bound of its fit (``at_bound``; said in ``notes``).
     """
 
     name: str
@@ -93,6 +97,7 @@ class Estimate:
     n_boot: int = 0
     n_boot_failed: int = 0
     notes: str = ""
+    at_bound: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -108,6 +113,7 @@ class Estimate:
             "poor_fit": bool(self.poor_fit),
             "n_used": int(self.n_used),
             "notes": self.notes,
+            "at_bound": bool(self.at_bound),
         }
 
     @classmethod

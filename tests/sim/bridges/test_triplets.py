@@ -278,7 +278,9 @@ def test_contact_pairs_argument_and_errors():
     drop = np.any(pairs == 1, axis=1)
     q2, rep2 = infer_supports(p, contact_pairs=pairs[~drop])
     assert rep2.n_no_triplet >= 1 and not q2.stable[1]
-    with pytest.raises(ValueError, match="contact_pairs"):
+    with pytest.raises(
+        ValueError, match=rf"contact_pairs\[0\] = \[0, 99\] invalid.*0 to {p.n - 1}"
+    ):
         infer_supports(p, contact_pairs=np.array([[0, 99]]))
     with pytest.raises(ValueError, match="contact_pairs"):
         infer_supports(p, contact_pairs=np.array([0.0, 1.0]))
