@@ -66,6 +66,7 @@ from .geometry import (
     forces3_xyz,
     triangle_contains,
 )
+from .ordering import height_order
 
 MAX_CONTACTS = 8
 NB_CAP = 256
@@ -585,6 +586,11 @@ def collective_drop(
     gf = cl.gf
     act = np.empty(n, dtype=np.int64)
     keys = np.empty(n)
+    ord_u1 = np.empty(n, dtype=np.uint64)
+    ord_i1 = np.empty(n, dtype=np.int64)
+    ord_u2 = np.empty(n, dtype=np.uint64)
+    ord_i2 = np.empty(n, dtype=np.int64)
+    ord_h = np.empty(256, dtype=np.int64)
     rounds = 0
     for _r in range(max_rounds):
         na = 0
@@ -607,7 +613,8 @@ def collective_drop(
         rounds += 1
         for a in range(na):
             keys[a] = pos[act[a], 2]
-        order = np.argsort(keys[:na], kind="mergesort")
+        # stable by height (ties in scan order), as argsort(kind="mergesort"), faster
+        order = height_order(keys, na, ord_u1, ord_i1, ord_u2, ord_i2, ord_h)
         for o in range(na):
             i = act[order[o]]
             if stable[i]:

@@ -1,0 +1,74 @@
+"""The height order of the drop and roll's rounds: a stable sort of positive heights.
+
+Each round of the collective drop and roll lists its active spheres in order of
+increasing height, ties kept in scan order (`sim.engine.drop_and_roll.collective_drop`).
+That is a stable argsort of positive float64 keys, redone every round (~200 rounds per
+cycle): with a comparison mergesort it costs ~0.1 ms at N = 2200 and ~13 ms at N = 10^5
+per round, a second per cycle at 10^5. `height_order` is a least-significant-digit radix
+sort of the keys' IEEE-754 bit patterns, which for positive floats (every centre is at
+least 1/2 above the floor) order exactly as the floats, in passes of 8 bits, skipping the
+passes whose byte is the same for every key (the sign and most exponent bits of heights
+within a factor of 2^k). A radix sort is stable by construction, so the order is that of
+``numpy.argsort(keys, kind="stable")``, element for element: the rounds, and every
+result, are unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def height_order(keys, n, work_u, work_i, out_u, out_i, hist):
+    """Stable ascending order of the positive floats ``keys[:n]`` (an int64 array of
+    length ``n``, a view of ``out_i``). ``work_u``/``out_u`` (uint64) and
+    ``work_i``/``out_i`` (int64) are scratch arrays of length >= n, ``hist`` an int64
+    array of 256."""
+    u = keys[:n].view(np.uint64)
+    src_u = out_u
+    src_i = out_i
+    dst_u = work_u
+    dst_i = work_i
+    for k in range(n):
+        src_u[k] = u[k]
+        src_i[k] = k
+    mask = np.uint64(255)
+    in_out = True  # the sorted pairs are in out_u / out_i
+    for p in range(8):
+        shift = np.uint64(8 * p)
+        for d in range(256):
+            hist[d] = 0
+        for k in range(n):
+            hist[np.int64((src_u[k] >> shift) & mask)] += 1
+        if n == 0 or hist[np.int64((src_u[0] >> shift) & mask)] == n:
+            continue  # every key has this byte: the pass would not move anything
+        total = 0
+        for d in range(256):
+            c = hist[d]
+            hist[d] = total
+            total += c
+        for k in range(n):
+            d = np.int64((src_u[k] >> shift) & mask)
+            j = hist[d]
+            hist[d] = j + 1
+            dst_u[j] = src_u[k]
+            dst_i[j] = src_i[k]
+        src_u, dst_u = dst_u, src_u
+        src_i, dst_i = dst_i, src_i
+        in_out = not in_out
+    if not in_out:
+        for k in range(n):
+            out_i[k] = src_i[k]
+    return out_i[:n]
+
+
+def order_workspace(n: int) -> tuple[np.ndarray, ...]:
+    """Scratch arrays of `height_order` for up to ``n`` keys."""
+    return (
+        np.empty(n, dtype=np.uint64),
+        np.empty(n, dtype=np.int64),
+        np.empty(n, dtype=np.uint64),
+        np.empty(n, dtype=np.int64),
+        np.empty(256, dtype=np.int64),
+    )
