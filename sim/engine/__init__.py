@@ -1,10 +1,10 @@
 """The restructuring simulator's engine: what moves spheres.
 
 Owns the cell lists and periodic geometry (`cells`, `geometry`), the collective drop and
-roll (`drop_and_roll`, its rounds' height order `ordering`), the Monte Carlo compression in gravity (`compression`), the
-sequential deposit on a rough base (`deposit`), one restructuring cycle of dilation,
-Monte Carlo compression and drop and roll (`restructure`, configured by
-`RestructureParams`), and the invariants every packing it
+roll (`drop_and_roll`, its rounds' height order `ordering`), the Monte Carlo compression
+in gravity (`compression`), the sequential deposit on a rough base (`deposit`), one
+restructuring cycle of dilation, Monte Carlo compression and drop and roll
+(`restructure`, configured by `RestructureParams`), and the invariants every packing it
 returns satisfies (`invariants`). It knows nothing of chains, files or bridges.
 """
 
