@@ -38,9 +38,14 @@ thread count.
 default 8192), the mobile spheres are taken in cell order (the order of ``pos``, which
 the caller sorts by cell) and cut into blocks of ``block``; each sweep draws a random
 order of the blocks (Fisher-Yates from the same stream) and gives each block as many
-trials as it has spheres, each trial picking a sphere of the block uniformly. The
-choice of sphere never depends on the state, so every trial is a single-sphere
-Metropolis move and the stationary law is unchanged; a block's positions, references
+trials as it has spheres, each trial picking a sphere of the block uniformly. Every
+trial is a single-sphere Metropolis move with the same proposal and acceptance, and every
+sphere gets, in expectation, one trial per sweep, as with the uniform choice. The blocks
+are cut from the positions at the start of the stage and kept for it: a chain run for its
+stationary law would have to draw its partition independently of the state, but the stage
+is a compression protocol of ``sweeps`` sweeps, and what it produces is compared with the
+uniform choice on whole restructuring chains (tests/sim/engine/test_mc_stream.py: Z, Phi
+and the mutual-pair fraction agree within their errors). A block's positions, references
 and lists (~2 MB at 8192 spheres) stay in cache instead of each trial missing it. With
 at most ``block`` mobile spheres there is one block and the stream is exactly the one
 of a uniform choice among all of them.

@@ -101,10 +101,12 @@ class RestructureParams:
       (compact tiles of cell columns: neighbours in space), and each sweep visits the blocks in a
       random order, giving each block as many trials as it has spheres, each one a
       sphere of that block drawn uniformly. Every trial is still a single-sphere
-      Metropolis move with a state-independent choice of sphere, so the chain keeps
-      the same stationary law; only the order of the trials within a sweep changes.
-      A block's working set (~2 MB at 8192) stays in cache, which triples the trial
-      rate at N = 10^5 (`sim.engine.compression`).
+      Metropolis move, and each sphere gets one trial per sweep in expectation; the
+      order of the trials changes, and the blocks are cut from the positions at the
+      start of the stage (`sim.engine.compression`: why that is acceptable for a
+      compression protocol, and the chain comparison that checks it). A block's
+      working set (~2 MB at 8192) stays in cache: at N = 10^5 the MC stage takes
+      5.8 s instead of 8.2-8.9 s.
     - `drop_step`: largest move of one sphere in one round of the drop and roll
       (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
       barely depend on it (ALGORITHMS.md section 5). Capped at

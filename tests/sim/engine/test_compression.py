@@ -120,9 +120,10 @@ def _floor_heights(block, seeds):
 
 
 def test_blocks_sample_the_boltzmann_law():
-    """The stationary law is unchanged by blocks: heights of nearly free spheres above
-    the floor are exponential with mean T = 0.1. 380 samples of 20 spheres (every 30
-    sweeps of moves of side 0.3, after 600 sweeps of burn-in): the mean is within 4
+    """Blocks sample the Boltzmann law of gravity as the uniform choice does: heights of
+    nearly free spheres above the floor are exponential with mean T = 0.1. 380 samples
+    of 20 spheres (every 30 sweeps of moves of side 0.3, after 600 sweeps of burn-in):
+    the mean is within 4
     standard errors (T / sqrt(7600): the lag-1 correlation of the samples is ~0.07 at
     this spacing, 0.33 at 10 sweeps) of T,
     with blocks of 3 (7 blocks) as with the uniform choice, and the two agree within
