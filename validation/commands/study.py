@@ -6,7 +6,8 @@
     bridgestat study --conclude paper/study/screening paper/study/finalists --out DIR
 
 SPEC.toml lists sources of packings (simulator readings: RestructureParams overrides,
-N, configurations, seeds, Phi by amplitude or calibration; DEM pours by LAMMPS; packing
+N, configurations, seeds, Phi by amplitude, a calibration table, or calibrate (the
+reading's own Phi(A) measured first); DEM pours by LAMMPS; packing
 files; run files) and identification conventions (recorded history or inferred
 triplets with a rule of sim.bridges.triplets.TRIPLET_RULES and max_rise; axis and
 end-to-end rules; AnalysisOptions overrides); see validation.study.spec for every key.
