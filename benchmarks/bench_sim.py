@@ -116,7 +116,8 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
     t0 = time.perf_counter()
     p = sim.deposit(n, lx=side, ly=side, seed=seed)
     t_dep = time.perf_counter() - t0
-    mc_sw = max(10, min(300, 660000 // max(n, 1)))
+    # at least 30 sweeps (3e6 trials at 10^5), so that building the lists does not weigh
+    mc_sw = max(30, min(300, 660000 // max(n, 1)))
     # MC throughput on the deposit (bulk Phi ~ 0.58), with the inline xoshiro256** stream
     # and with numba's Mersenne Twister of earlier versions
     phi_dep = float(sim.volume_fraction(p))

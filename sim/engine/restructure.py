@@ -106,7 +106,7 @@ class RestructureParams:
       start of the stage (`sim.engine.compression`: why that is acceptable for a
       compression protocol, and the chain comparison that checks it). A block's
       working set (~2 MB at 8192) stays in cache: at N = 10^5 the MC stage takes
-      5.8 s instead of 8.2-8.9 s.
+      4.8-5.9 s instead of 7.2-8.9 s.
     - `drop_step`: largest move of one sphere in one round of the drop and roll
       (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
       barely depend on it (ALGORITHMS.md section 5). Capped at
