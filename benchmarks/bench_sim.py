@@ -75,10 +75,8 @@ def mc_throughput(
     mobile = np.flatnonzero(~np.asarray(p.is_base)).astype(np.int64)
     skin = min(comp.MC_SKIN, min(p.lx, p.ly) / 3.0 - 1.0 - 1e-6)
     gi, gf = make_grid(p.lx, p.ly, pos[:, 2].min() - 0.5, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
-    if block is not None and mobile.size > block:  # as `sim.restructure` runs it
-        perm = restructure_module._tiled_order(pos, gi, gf, block)
-    else:
-        perm = restructure_module._cell_order(pos, gi, gf)
+    nm = mobile.size  # the order `sim.restructure` runs the MC in
+    perm = restructure_module.mc_order(pos, gi, gf, nm, nm if block is None else block)
     inv = np.empty_like(perm)
     inv[perm] = np.arange(perm.size)
     pos = pos[perm]

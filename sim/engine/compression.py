@@ -183,6 +183,20 @@ def _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
 
 
 @njit(cache=True)
+def _rereference_or_grow(i, W, rcl, mobile, is_mobile, nbl, d2buf, cells, rlist, bound):
+    """`_rereference` sphere i; when a list fills up, every list twice as long and
+    rebuilt from the references. Returns the lists (an empty array: a list outgrew its
+    bound, only possible with overlapping spheres)."""
+    if _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+        return nbl
+    n = W.shape[0]
+    while True:
+        nbl = _grown(nbl, n, bound)
+        if nbl.shape[0] == 0 or _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
+            return nbl
+
+
+@njit(cache=True)
 def _grown(nbl, n, bound):
     """Lists twice as long (at most ``bound``), or an empty array when already at it."""
     cap = nbl.shape[1] - 1
@@ -344,11 +358,11 @@ def _mc_kernel(
                     or W[i, _X + 1] != W[i, _R + 1]
                     or W[i, _X + 2] != W[i, _R + 2]
                 ):
-                    if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
-                        while not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
-                            nbl = _grown(nbl, n, bound)
-                            if nbl.shape[0] == 0:
-                                return -1, 0, 0, 0
+                    nbl = _rereference_or_grow(
+                        i, W, rcl, mobile, is_mobile, nbl, d2buf, cells, rlist, bound
+                    )
+                    if nbl.shape[0] == 0:
+                        return -1, 0, 0, 0
                     rerefs += 1
                     ex = min_image(x - W[i, _R], hx, lx)
                     ey = min_image(y - W[i, _R + 1], hy, ly)
@@ -376,11 +390,11 @@ def _mc_kernel(
                 acc += 1
                 if e2 > half2:
                     # keep every sphere within skin / 2 of its reference
-                    if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
-                        while not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
-                            nbl = _grown(nbl, n, bound)
-                            if nbl.shape[0] == 0:
-                                return -1, 0, 0, 0
+                    nbl = _rereference_or_grow(
+                        i, W, rcl, mobile, is_mobile, nbl, d2buf, cells, rlist, bound
+                    )
+                    if nbl.shape[0] == 0:
+                        return -1, 0, 0, 0
                     rerefs += 1
         done = sw + 1
         if window > 0 and done % window == 0:

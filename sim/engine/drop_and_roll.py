@@ -66,7 +66,7 @@ from .geometry import (
     forces3_xyz,
     triangle_contains,
 )
-from .ordering import height_order
+from .ordering import height_order, order_workspace
 
 MAX_CONTACTS = 8
 NB_CAP = 256
@@ -586,11 +586,7 @@ def collective_drop(
     gf = cl.gf
     act = np.empty(n, dtype=np.int64)
     keys = np.empty(n)
-    ord_u1 = np.empty(n, dtype=np.uint64)
-    ord_i1 = np.empty(n, dtype=np.int64)
-    ord_u2 = np.empty(n, dtype=np.uint64)
-    ord_i2 = np.empty(n, dtype=np.int64)
-    ord_h = np.empty(256, dtype=np.int64)
+    ow = order_workspace(n)
     rounds = 0
     for _r in range(max_rounds):
         na = 0
@@ -614,7 +610,7 @@ def collective_drop(
         for a in range(na):
             keys[a] = pos[act[a], 2]
         # stable by height (ties in scan order), as argsort(kind="mergesort"), faster
-        order = height_order(keys, na, ord_u1, ord_i1, ord_u2, ord_i2, ord_h)
+        order = height_order(keys, na, ow[0], ow[1], ow[2], ow[3], ow[4])
         for o in range(na):
             i = act[order[o]]
             if stable[i]:

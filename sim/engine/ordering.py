@@ -63,7 +63,8 @@ def height_order(keys, n, work_u, work_i, out_u, out_i, hist):
     return out_i[:n]
 
 
-def order_workspace(n: int) -> tuple[np.ndarray, ...]:
+@njit(cache=True)
+def order_workspace(n):
     """Scratch arrays of `height_order` for up to ``n`` keys."""
     return (
         np.empty(n, dtype=np.uint64),

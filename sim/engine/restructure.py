@@ -353,14 +353,21 @@ def check_hard_spheres(
         )
 
 
-def _cell_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray) -> np.ndarray:
-    """Permutation sorting the spheres by their cell of the grid ``(gi, gf)`` (z
-    fastest, as the cells are numbered)."""
+def _cell_coords(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Cell indices ``(ix, iy, iz)`` of every sphere on the grid ``(gi, gf)`` (clipped to
+    the grid, as `sim.engine.cells.cell_index`)."""
     nx, ny, nz = (int(v) for v in gi)
     ix = np.clip((pos[:, 0] / gf[3]).astype(np.int64), 0, nx - 1)
     iy = np.clip((pos[:, 1] / gf[4]).astype(np.int64), 0, ny - 1)
     iz = np.clip(np.floor((pos[:, 2] - gf[2]) / gf[5]).astype(np.int64), 0, nz - 1)
-    return np.argsort((ix * ny + iy) * nz + iz, kind="stable")
+    return ix, iy, iz
+
+
+def _cell_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray) -> np.ndarray:
+    """Permutation sorting the spheres by their cell of the grid ``(gi, gf)`` (z
+    fastest, as the cells are numbered)."""
+    ix, iy, iz = _cell_coords(pos, gi, gf)
+    return np.argsort((ix * int(gi[1]) + iy) * int(gi[2]) + iz, kind="stable")
 
 
 def _tiled_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, per_tile: int) -> np.ndarray:
@@ -371,12 +378,21 @@ def _tiled_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, per_tile: int)
     nx, ny, nz = (int(v) for v in gi)
     per_column = max(len(pos) / (nx * ny), 1.0)
     side = max(1, int(round(math.sqrt(per_tile / per_column))))
-    ix = np.clip((pos[:, 0] / gf[3]).astype(np.int64), 0, nx - 1)
-    iy = np.clip((pos[:, 1] / gf[4]).astype(np.int64), 0, ny - 1)
-    iz = np.clip(np.floor((pos[:, 2] - gf[2]) / gf[5]).astype(np.int64), 0, nz - 1)
-    tiles_y = -(-ny // side)
-    tile = (ix // side) * tiles_y + iy // side
+    ix, iy, iz = _cell_coords(pos, gi, gf)
+    tile = (ix // side) * (-(-ny // side)) + iy // side
     return np.lexsort(((ix * ny + iy) * nz + iz, tile))
+
+
+def mc_order(
+    pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, n_mobile: int, block: int
+) -> np.ndarray:
+    """The order the MC compression runs its spheres in (neighbours close in memory):
+    by cell (`_cell_order`), or, when its trial spheres come in blocks (``n_mobile >
+    block``, `RestructureParams.mc_block`), by compact tiles of about ``block`` spheres
+    (`_tiled_order`)."""
+    if n_mobile > block:
+        return _tiled_order(pos, gi, gf, block)
+    return _cell_order(pos, gi, gf)
 
 
 def _check_size(n: int, pos: np.ndarray, lx: float, ly: float, p: RestructureParams) -> None:
@@ -451,10 +467,7 @@ def restructure(
         gi_mc, gf_mc = make_grid(lx, ly, zmin, zmc, 1.0 + skin + 1e-9)
         # the MC runs on the spheres sorted by cell (neighbours close in memory); the
         # same physical sphere is drawn for each trial, so the result is unchanged
-        if mobile.size > params.mc_block:  # blocks of trial spheres: compact tiles
-            perm = _tiled_order(pos, gi_mc, gf_mc, params.mc_block)
-        else:
-            perm = _cell_order(pos, gi_mc, gf_mc)
+        perm = mc_order(pos, gi_mc, gf_mc, mobile.size, params.mc_block)
         inv = np.empty_like(perm)
         inv[perm] = np.arange(perm.size)
         pos_mc = pos[perm]

@@ -102,6 +102,21 @@ def _block_stats(x, nblocks):
     return b.mean(axis=0), b.std(axis=0, ddof=1) / np.sqrt(nblocks)
 
 
+def _assert_same_steady_state(a, b, cycles, nblocks, names=("a", "b")):
+    """Block means of the (cycles, 3) series ``a`` and ``b`` (Z, bulk Phi, mutual
+    fraction) agree: blocks at least twice the integrated autocorrelation time, then a
+    two-sample z test, |z| < 2.94 on each of the three (1 % family-wise, Bonferroni)."""
+    for series in (a, b):
+        for k in range(3):
+            assert 2 * sim.autocorrelation_time(series[:, k]) <= cycles // nblocks
+    m_a, se_a = _block_stats(a, nblocks)
+    m_b, se_b = _block_stats(b, nblocks)
+    z = (m_a - m_b) / np.sqrt(se_a**2 + se_b**2)
+    msg = f"{names[0]} {m_a} +- {se_a}, {names[1]} {m_b} +- {se_b}, z {z}"
+    print(msg)
+    assert np.all(np.abs(z) < 2.94), msg
+
+
 @pytest.mark.slow
 def test_new_stream_gives_the_same_steady_state(monkeypatch):
     """Two N = 1000 chains (default cycle, 6.7 x 6.7 d cell, independent seeds), one with
@@ -117,15 +132,7 @@ def test_new_stream_gives_the_same_steady_state(monkeypatch):
     new = _chain(1, cycles, burn)
     monkeypatch.setattr(comp, "MC_GENERATOR", "mt19937")
     old = _chain(2, cycles, burn)
-    for series in (new, old):
-        for k in range(3):
-            assert 2 * sim.autocorrelation_time(series[:, k]) <= cycles // nblocks
-    m_new, se_new = _block_stats(new, nblocks)
-    m_old, se_old = _block_stats(old, nblocks)
-    z = (m_new - m_old) / np.sqrt(se_new**2 + se_old**2)
-    msg = f"new {m_new} +- {se_new}, old {m_old} +- {se_old}, z {z}"
-    print(msg)
-    assert np.all(np.abs(z) < 2.94), msg
+    _assert_same_steady_state(new, old, cycles, nblocks, ("new", "old"))
 
 
 @pytest.mark.slow
@@ -139,12 +146,4 @@ def test_mc_blocks_give_the_same_steady_state():
     burn, cycles, nblocks = 20, 160, 16
     blocked = _chain(3, cycles, burn, sim.RestructureParams(mc_block=125))
     uniform = _chain(4, cycles, burn)
-    for series in (blocked, uniform):
-        for k in range(3):
-            assert 2 * sim.autocorrelation_time(series[:, k]) <= cycles // nblocks
-    m_b, se_b = _block_stats(blocked, nblocks)
-    m_u, se_u = _block_stats(uniform, nblocks)
-    z = (m_b - m_u) / np.sqrt(se_b**2 + se_u**2)
-    msg = f"blocks {m_b} +- {se_b}, uniform {m_u} +- {se_u}, z {z}"
-    print(msg)
-    assert np.all(np.abs(z) < 2.94), msg
+    _assert_same_steady_state(blocked, uniform, cycles, nblocks, ("blocks", "uniform"))
