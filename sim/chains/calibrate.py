@@ -208,12 +208,14 @@ def calibration_for(
     params: RestructureParams | None = None,
     amplitudes: Sequence[float],
     cycles: int,
+    seed: int = 0,
     workers: int = 1,
     progress: bool = True,
 ) -> CalibrationTable:
     """The calibration table at `path` when it exists (checked to match n, cell and
-    params: `matching_calibration`), else measured (`calibrate`, seed 0) for
-    `amplitudes` and saved there."""
+    params: `matching_calibration`), else measured (`calibrate` with `seed`) for
+    `amplitudes` and saved there: to a temporary name, renamed when complete, so that a
+    calibration killed half way leaves no table behind."""
     path = Path(path)
     params = params_object(params)
     if lx is None and ly is None:
@@ -223,7 +225,7 @@ def calibration_for(
     table = calibrate(
         n,
         amplitudes,
-        seed=0,
+        seed=seed,
         cycles=cycles,
         lx=lx,
         ly=ly,
@@ -231,7 +233,10 @@ def calibration_for(
         workers=workers,
         progress=progress,
     )
-    table.save(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.unlink(missing_ok=True)
+    table.save(tmp)
+    os.replace(tmp, path)
     return table
 
 

@@ -429,17 +429,12 @@ def test_analysis_list_overrides_take_names_and_are_validated():
         parse_spec(d)
 
 
-CALIBRATED = """
-[study]
-name = "calibrated"
-phi = [0.56, 0.58]
-n_boot = 4
-[study.analysis]
-theta_min_count = 3
-lsq_min_count = 2
-nu_min_count = 2
-
-[[source]]
+# TINY's [study] table (the reduced analysis minima) for both targets
+CALIBRATED = (
+    TINY[: TINY.index("[[source]]")]
+    .replace('"tiny"', '"calibrated"')
+    .replace("phi = [0.58]", "phi = [0.56, 0.58]")
+    + """[[source]]
 name = "sim-cal"
 kind = "simulator"
 n = 150
@@ -451,6 +446,7 @@ calibrate = { amplitudes = [0.5, 0.05], cycles = 40 }
 [[convention]]
 name = "history"
 """
+)
 
 
 @pytest.mark.parametrize(

@@ -3,9 +3,10 @@
 A simulator source with a `validation.study.spec.CalibrationPlan` (``calibrate = {...}``
 in the SPEC) has its own steady-state Phi(A) measured before its chains run: one
 `sim.calibrate` per source, with the source's N, cell and `RestructureParams`, stored as
-``DIR/calibration/NAME.json`` (a `sim.CalibrationTable`, written to a temporary name and
-renamed, so a file that exists is complete) with ``NAME.csv`` and ``NAME.png`` beside
-it. Each chain then runs at the amplitude interpolated for its target
+``DIR/calibration/NAME.json`` (a `sim.CalibrationTable`, by
+`sim.chains.calibrate.calibration_for`: written to a temporary name and renamed, so a
+file that exists is complete) with ``NAME.csv`` and ``NAME.png`` beside it (made again
+when missing). Each chain then runs at the amplitude interpolated for its target
 (`sim.amplitude_for_phi`; no extrapolation: a target outside the measured range runs
 at the nearest measured amplitude when that one's Phi is within `REACH_TOL`, and is
 otherwise *not reached*, reported, with no cell). An existing table is reused when it was
@@ -37,12 +38,9 @@ def needs_calibration(source: Any) -> bool:
 
 
 def _cell(source: SimulatorSource) -> tuple[float, float]:
-    import sim
-
-    if source.lx is not None and source.ly is not None:
-        return source.lx, source.ly
-    lx, ly = sim.default_cell(source.n)
-    return (source.lx or lx, source.ly or ly)
+    """The source's cell as its chains resolve it (`sim.ChainSpec`)."""
+    spec = source.chain_spec(source.phis[0], source.seeds[0])
+    return spec.lx, spec.ly
 
 
 def stored_table(source: SimulatorSource, path: Path) -> Any:
@@ -73,7 +71,6 @@ def run_calibration(source: SimulatorSource, out: str | os.PathLike[str]) -> dic
     """Measure (or reuse) the calibration table of `source` in the study folder `out`
     and return a summary: the path, whether it was reused, and the amplitude for each
     target Phi (or why there is none)."""
-    import sim
     from sim.chains.calibrate import plot_calibration
 
     plan = source.calibrate
@@ -83,26 +80,25 @@ def run_calibration(source: SimulatorSource, out: str | os.PathLike[str]) -> dic
     table = stored_table(source, path)
     reused = table is not None
     if table is None:
+        from sim.chains.calibrate import calibration_for
+
         lx, ly = _cell(source)
-        table = sim.calibrate(
-            source.n,
-            plan.amplitudes,
-            seed=plan.seed,
-            cycles=plan.cycles,
+        path.parent.mkdir(parents=True, exist_ok=True)
+        table = calibration_for(
+            path,
+            n=source.n,
             lx=lx,
             ly=ly,
             params=source.restructure_params(),
-            workers=1,
+            amplitudes=plan.amplitudes,
+            cycles=plan.cycles,
+            seed=plan.seed,
             progress=False,
         )
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.unlink(missing_ok=True)
-        table.save(tmp)
-        csv = path.with_suffix(".csv")
-        csv.write_text(table.to_csv())
+    if not path.with_suffix(".csv").exists():  # also after a kill between JSON and plots
+        path.with_suffix(".csv").write_text(table.to_csv())
+    if not path.with_suffix(".png").exists():
         plot_calibration(table, path.with_suffix(".png"))
-        os.replace(tmp, path)  # the JSON last: a table that exists is complete
     plans = amplitudes_for(source, table)
     return {
         "path": str(path),

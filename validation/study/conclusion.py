@@ -645,15 +645,7 @@ class StudyConclusion:
         plt = _figures._plt()
         figs = []
         # page 1: summary and the quantity table
-        fig = plt.figure(figsize=(8.27, 11.69))
-        fig.text(
-            0.5,
-            0.97,
-            "What the readings say (computed from the study tables)",
-            ha="center",
-            va="top",
-            fontsize=12,
-        )
+        fig = _a4_page(plt, "What the readings say (computed from the study tables)")
         studies = "; ".join(f"{t.name} ({_count(self.readings, t.name)})" for t in self.tables)
         fig.text(
             0.5, 0.945, textwrap.fill("Studies: " + studies, 120), ha="center", va="top", fontsize=7
@@ -707,15 +699,7 @@ class StudyConclusion:
         _draw_table(fig, (0.03, 0.03, 0.94, y - 0.03), head, cells, widths)
         figs.append(fig)
         # page 2: simulator vs DEM, convention vs source, the ranking, the headline
-        fig = plt.figure(figsize=(8.27, 11.69))
-        fig.text(
-            0.5,
-            0.97,
-            "Simulator and DEM packings apart; the joint match with the paper",
-            ha="center",
-            va="top",
-            fontsize=12,
-        )
+        fig = _a4_page(plt, "Simulator and DEM packings apart; the joint match with the paper")
         head = ["quantity", "paper", "simulator", "DEM", "convention alone", "source alone"]
         widths = (12, 5, 24, 24, 28, 28)
         cells = []
@@ -758,6 +742,13 @@ class StudyConclusion:
         fig.text(0.04, 0.17, txt, ha="left", va="top", fontsize=8, weight="bold")
         figs.append(fig)
         return figs
+
+
+def _a4_page(plt: Any, title: str) -> Any:
+    """An A4 portrait figure with `title` at its top (a page of report.pdf)."""
+    fig = plt.figure(figsize=(8.27, 11.69))
+    fig.text(0.5, 0.97, title, ha="center", va="top", fontsize=12)
+    return fig
 
 
 def _draw_table(

@@ -147,3 +147,38 @@ def test_phi_falls_with_the_amplitude(tmp_path, capsys):
         == 2
     )
     assert "exists" in capsys.readouterr().err
+
+
+def test_calibration_for_measures_once_with_its_seed_and_leaves_no_partial_file(tmp_path):
+    """`calibration_for` measures with the seed it is given, writes the table under a
+    temporary name and renames it (nothing else is left in the folder), and reuses it on
+    the next call instead of measuring again."""
+    from sim.chains.calibrate import calibration_for
+
+    path = tmp_path / "cal.json"
+    kw = dict(n=150, amplitudes=[0.1, 0.4], cycles=20)
+    t = calibration_for(path, seed=3, progress=False, **kw)
+    assert t.seed == 3 and sorted(p.name for p in tmp_path.iterdir()) == ["cal.json"]
+    stamp = path.stat().st_mtime_ns
+    again = calibration_for(path, seed=3, progress=False, **kw)
+    assert again == t and path.stat().st_mtime_ns == stamp
+
+
+def test_table_older_than_a_params_field_matches_that_fields_default(tmp_path):
+    """A table stored before a `RestructureParams` field existed (here `mc_block`) is
+    read as measured with that field's default: it matches default parameters and is
+    refused, naming the field, for another value."""
+
+    from sim.chains.calibrate import calibration_for
+    from sim.chains.calibration_table import matching_calibration
+
+    path = tmp_path / "cal.json"
+    t = calibration_for(path, n=150, amplitudes=[0.1, 0.4], cycles=20, progress=False)
+    d = json.loads(path.read_text())
+    del d["params"]["mc_block"]
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(d))
+    kw = dict(n=150, lx=t.lx, ly=t.ly)
+    assert matching_calibration(old, params=sim.RestructureParams(), **kw).phi == t.phi
+    with pytest.raises(ValueError, match="params.mc_block"):
+        matching_calibration(old, params=sim.RestructureParams(mc_block=100), **kw)

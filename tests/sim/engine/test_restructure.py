@@ -114,6 +114,8 @@ def test_params_roundtrip_and_validation():
         (dict(drop_order="x"), "drop_order"),
         (dict(drop_step=2.0), "drop_step"),
         (dict(turns_per_round=0), "turns_per_round"),
+        (dict(mc_block=0), "mc_block"),
+        (dict(mc_block=True), "mc_block"),
         (dict(turns_per_round=2, drop_order="one_at_a_time"), "turns_per_round"),
     ]:
         with pytest.raises(ValueError, match=match):
