@@ -20,6 +20,9 @@ Periodic geometry has one form each: `wrap_coord` maps a coordinate into ``[0, L
 `min_image` folds a coordinate difference to its minimum image.
 """
 
+# The kernels that allocate nothing are compiled with _nrt=False (no reference counting of
+# their array arguments at every call; see sim.engine.drop_and_roll): same arithmetic.
+
 from __future__ import annotations
 
 import math
@@ -74,7 +77,7 @@ def grid_cells(lx: float, ly: float, zmin: float, zmax: float, cell: float) -> i
     return nx * ny * nz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def wrap_coord(x, length):
     """``x`` mapped into ``[0, length)`` (periodic coordinate)."""
     if x < 0.0 or x >= length:
@@ -84,7 +87,7 @@ def wrap_coord(x, length):
     return x
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def min_image(d, half, length):
     """Minimum image of a periodic coordinate difference ``d`` (``|d| < 1.5 length``,
     ``half = length / 2``)."""
@@ -95,7 +98,7 @@ def min_image(d, half, length):
     return d
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def cell_index(x, y, z, gi, gf):
     nx, ny, nz = gi[0], gi[1], gi[2]
     ix = int(x / gf[3])
@@ -116,7 +119,7 @@ def cell_index(x, y, z, gi, gf):
     return (ix * ny + iy) * nz + iz
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def cell_insert(i, c, cl):
     h = cl.head[c]
     cl.nxt[i] = h
@@ -127,7 +130,7 @@ def cell_insert(i, c, cl):
     cl.cell[i] = c
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def cell_remove(i, cl):
     c = cl.cell[i]
     p = cl.prv[i]
@@ -182,7 +185,7 @@ def build_cells_in_order(pos, order, gi, gf):
     return cl
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def cell_update(i, pos, cl):
     """Move sphere i to the cell of its (wrapped) position if that changed."""
     c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], cl.gi, cl.gf)
@@ -191,14 +194,14 @@ def cell_update(i, pos, cl):
         cell_insert(i, c, cl)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def wrap(pos, i, gf):
     """Sphere i's x and y mapped into the periodic cell ``[0, lx) x [0, ly)``."""
     pos[i, 0] = wrap_coord(pos[i, 0], gf[0])
     pos[i, 1] = wrap_coord(pos[i, 1], gf[1])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def neighbour_cells(x0, x1, x2, gi, gf, out, reach):
     """The cells around the point that can hold a sphere centre within ``reach`` of it
     (at most the 27 of the 3 x 3 x 3 block, periodic in x and y, clipped in z): writes
@@ -251,7 +254,7 @@ def neighbour_cells(x0, x1, x2, gi, gf, out, reach):
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def gather(i, x0, x1, x2, pos, cl, rmax, ids, dvec, cells):
     """Neighbours j != i with centre within ``rmax`` of the point ``(x0, x1, x2)``.
 

@@ -38,6 +38,15 @@ turns taken.
 
 The per-turn scratch arrays, the counters and the roll history travel together as one
 `TurnWorkspace` (`make_workspace`).
+
+**Kernels without reference counting.** A turn allocates nothing, so `sphere_turn` and
+every kernel it calls (here, in `sim.engine.cells` and `sim.engine.geometry`) are compiled
+with numba's ``_nrt=False``: with the runtime's reference counting on, each call of a
+kernel not inlined increfs every array it receives on entry and decrefs it on exit
+(`sphere_turn` alone 22 arrays: the `TurnWorkspace`, the `CellList`, the positions),
+about 50 atomic pairs per turn and a quarter of the drop and roll's time. The
+arithmetic, and so every result, is the same. A kernel so compiled that tried to
+allocate would fail to compile: the flag cannot go wrong silently.
 """
 
 # numba's on-disk cache (cache=True) is keyed on this file only: after changing a kernel
@@ -141,7 +150,7 @@ def make_workspace(n, counters):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _nudge(i, pos, cl, dvec, nb):
     phi = 2.0 * math.pi * np.random.random()
     ddx = NUDGE * math.cos(phi)
@@ -163,7 +172,7 @@ def _nudge(i, pos, cl, dvec, nb):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _min_excess(dvec, nb, cx, cy, cz, z0, dlt):
     """Smallest ``|d + delta|^2 - |d|^2`` among spheres that would end up overlapping
     (``< 1 - 1e-10``), and the floor; returns 0 if no new overlap."""
@@ -182,7 +191,7 @@ def _min_excess(dvec, nb, cx, cy, cz, z0, dlt):
     return worst
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def sphere_turn(i, pos, cl, step, ctol, crit, ws):
     """One turn of sphere ``i`` (see the module docstring). Returns a status code
     (``ST_*``); on stability writes the supporting ids (or ``FLOOR_ID``) in ``sup_out``.
@@ -515,7 +524,7 @@ def sphere_turn(i, pos, cl, step, ctol, crit, ws):
     return ST_MOVED
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _support_normal(i, j, pos, hx, hy, lx, ly, ctol):
     """Unit normal from support j to sphere i and whether j is within ``ctol`` of contact."""
     dx = min_image(pos[i, 0] - pos[j, 0], hx, lx)
@@ -525,7 +534,7 @@ def _support_normal(i, j, pos, hx, hy, lx, ly, ctol):
     return dist - 1.0 <= ctol, dx / dist, dy / dist, dz / dist
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def triplet_valid(i, sup, pos, gf, ctol, crit, eps):
     """Whether sphere ``i``'s recorded support ``sup`` (3 ids, or ``(FLOOR, -1, -1)``)
     still holds it: every support within ``ctol`` of contact and the criterion met

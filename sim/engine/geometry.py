@@ -36,6 +36,9 @@ balance implies the triangle condition in every case (the centre's projection is
 force-weighted mean of the contact points).
 """
 
+# The kernels that allocate nothing are compiled with _nrt=False (no reference counting of
+# their array arguments at every call; see sim.engine.drop_and_roll): same arithmetic.
+
 from __future__ import annotations
 
 import math
@@ -47,7 +50,7 @@ FLOOR_ID = -2
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def arc_entering_root(a, b, c, th_eps, th_max):
     """Smallest ``theta`` in ``(th_eps, th_max]`` where ``f = a cos + b sin + c`` crosses
     zero downwards (``f' < 0``, the gap closing); ``inf`` if none.
@@ -69,7 +72,7 @@ def arc_entering_root(a, b, c, th_eps, th_max):
     return np.inf
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def arc_clear(a, b, c, th_max):
     """Whether ``f = a cos + b sin + c`` certainly has no downward crossing in
     ``(0, th_max]``, so that `arc_entering_root` would return ``inf`` (a cheap test
@@ -88,7 +91,7 @@ def arc_clear(a, b, c, th_max):
     return f0 + b * th_max - 0.5 * a_up * th_max * th_max > 1e-6 * a_up
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def fall_entering_root(dx, dy, dz, t_eps, t_max):
     """First contact (distance 1) of a sphere falling by ``t`` along ``-z`` with a sphere
     at displacement ``-(dx, dy, dz)``: ``|d - t z|^2 = 1``; ``inf`` if none in range."""
@@ -104,7 +107,7 @@ def fall_entering_root(dx, dy, dz, t_eps, t_max):
     return np.inf
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def cone_select(nrm, m, lam_min, out_idx, out_lam, out_v):
     """Project gravity on the cone allowed by ``m`` contact normals ``nrm[:m]``.
 
@@ -204,14 +207,14 @@ def cone_select(nrm, m, lam_min, out_idx, out_lam, out_v):
     return size, best
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def forces3(n1, n2, n3):
     """Normal forces ``lambda`` with ``sum lambda_k n_k = z`` (weight held); returns
     ``(ok, l1, l2, l3)``, ``ok`` False when the normals are (nearly) coplanar."""
     return forces3_xyz(n1[0], n1[1], n1[2], n2[0], n2[1], n2[2], n3[0], n3[1], n3[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def forces3_xyz(ax, ay, az, bx, by, bz, cx, cy, cz):
     """`forces3` of the normals ``a, b, c`` given by their components."""
     det = ax * (by * cz - bz * cy) - bx * (ay * cz - az * cy) + cx * (ay * bz - az * by)
@@ -223,7 +226,7 @@ def forces3_xyz(ax, ay, az, bx, by, bz, cx, cy, cz):
     return True, la, lb, lc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def triangle_contains(e1x, e1y, e2x, e2y, e3x, e3y, eps):
     """Whether the origin lies in the triangle with vertices ``e1, e2, e3`` (x-y plane),
     with a tolerance ``eps`` on the (area-normalised) barycentric coordinates."""
