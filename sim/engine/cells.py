@@ -386,3 +386,384 @@ def check_memory(n: int, n_cells: int, where: str) -> int:
             "of memory available: use fewer spheres or a wider cell"
         )
     return need
+
+
+class NeighbourLists(NamedTuple):
+    """Per-sphere neighbour lists with a skin, for a stage in which every sphere moves a
+    little at a time (the drop and roll; the scheme of `sim.engine.compression`, with a
+    skin of its own in z).
+
+    Each sphere ``i`` has a reference position ``ref[i]`` within ``skin / 2``
+    horizontally and ``skin_z / 2`` vertically of its position, and ``lst[i, :cnt[i]]``
+    holds every ``j`` whose reference is in reach of ``ref[i]`` (`_in_reach`: horizontal
+    distance less ``skin`` and vertical distance less ``skin_z`` within ``rmax``; minimum
+    image), so that every sphere within ``rmax`` of sphere ``i`` is in its list; the
+    lists are symmetric. A sphere that moves out of its box around the reference is
+    re-referenced (`must_rereference`, `rereference`). ``rcl`` is a cell list of the
+    references on cells as wide as the reach.
+
+    To give the neighbours in the order of the cell scan of ``cl`` (`gather`: the 27
+    cells in scan order, each from its head), `list_gather` sorts them by the scan rank
+    of their cell relative to the sphere's and then by ``stamp``, the time they entered
+    their cell of ``cl`` (latest first: `cell_insert` puts a sphere at the head), kept
+    by `note_cell` with the cell coordinates ``cxyz`` of each sphere. ``par`` is
+    ``[skin, skin_z, rmax + 1e-9, 0, skin / 2, skin_z / 2, rmax + 1e-9 + skin_z,
+    (rmax + 1e-9 + skin)^2]``, ``clock`` ``[the last stamp given]``.
+    """
+
+    ref: np.ndarray
+    rcl: CellList
+    lst: np.ndarray
+    cnt: np.ndarray
+    stamp: np.ndarray
+    cxyz: np.ndarray
+    par: np.ndarray
+    clock: np.ndarray
+
+
+#: Initial capacity of a neighbour list (`make_lists`); doubled when one fills up.
+LIST_START = 32
+
+
+@njit(cache=True, _nrt=False)
+def lists_fit(cl, rmax, skin, skin_z):
+    """Whether neighbour lists of horizontal reach ``rmax + skin`` fit the box of ``cl``:
+    a grid of cells at least that wide, at least 3 of them across (minimum images then
+    stay unique and obey the triangle inequality)."""
+    reach = rmax + skin + 1e-9
+    return skin_z > 0.0 and cl.gf[0] >= 3.0 * reach and cl.gf[1] >= 3.0 * reach
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _in_reach(dx, dy, dz, par):
+    """Whether references ``(dx, dy, dz)`` apart are neighbours: the distance ``rmax``
+    widened by ``skin`` horizontally and ``skin_z`` vertically (``par``)."""
+    h2 = dx * dx + dy * dy
+    if abs(dz) > par[6] or h2 > par[7]:
+        return False
+    q = max(math.sqrt(h2) - par[0], 0.0)
+    w = max(abs(dz) - par[1], 0.0)
+    return q * q + w * w <= par[2] * par[2]
+
+
+@njit(cache=True, _nrt=False)
+def _reference_cells(x0, x1, x2, gi, gf, out, par):
+    """`neighbour_cells` of the references' grid, keeping the cells that can hold a
+    reference in reach (`_in_reach`) of one at the point (their order does not matter)."""
+    nx, ny, nz = gi[0], gi[1], gi[2]
+    c = cell_index(x0, x1, x2, gi, gf)
+    iz0 = c % nz
+    iy0 = (c // nz) % ny
+    ix0 = c // (nz * ny)
+    gxm = max(x0 - ix0 * gf[3], 0.0)
+    gxp = max((ix0 + 1) * gf[3] - x0, 0.0)
+    gym = max(x1 - iy0 * gf[4], 0.0)
+    gyp = max((iy0 + 1) * gf[4] - x1, 0.0)
+    gzm = max(x2 - (gf[2] + iz0 * gf[5]), 0.0)
+    gzp = max(gf[2] + (iz0 + 1) * gf[5] - x2, 0.0)
+    rl = par[2] + 1e-9
+    k = 0
+    for ddx in range(-1, 2):
+        ix = ix0 + ddx
+        if ix < 0:
+            ix += nx
+        elif ix >= nx:
+            ix -= nx
+        gx = gxm if ddx < 0 else (gxp if ddx > 0 else 0.0)
+        for ddy in range(-1, 2):
+            iy = iy0 + ddy
+            if iy < 0:
+                iy += ny
+            elif iy >= ny:
+                iy -= ny
+            gy = gym if ddy < 0 else (gyp if ddy > 0 else 0.0)
+            q = max(math.sqrt(gx * gx + gy * gy) - par[0], 0.0)
+            if q > rl:
+                continue
+            for ddz in range(-1, 2):
+                iz = iz0 + ddz
+                if iz < 0 or iz >= nz:
+                    continue
+                gz = gzm if ddz < 0 else (gzp if ddz > 0 else 0.0)
+                w = max(gz - par[1], 0.0)
+                if q * q + w * w > rl * rl:
+                    continue
+                out[k] = (ix * ny + iy) * nz + iz
+                k += 1
+    return k
+
+
+@njit(cache=True)
+def _fill_lists(nl_ref, rcl, lst, cnt, par, cells):
+    """Every list from the references (``False`` if one would exceed the capacity)."""
+    n = nl_ref.shape[0]
+    cap = lst.shape[1]
+    lx = rcl.gf[0]
+    ly = rcl.gf[1]
+    hx = 0.5 * lx
+    hy = 0.5 * ly
+    for i in range(n):
+        cnt[i] = 0
+    for i in range(n):
+        x0 = nl_ref[i, 0]
+        x1 = nl_ref[i, 1]
+        x2 = nl_ref[i, 2]
+        nc = _reference_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, par)
+        for k in range(nc):
+            j = rcl.head[cells[k]]
+            while j >= 0:
+                if j != i:
+                    dx = min_image(x0 - nl_ref[j, 0], hx, lx)
+                    dy = min_image(x1 - nl_ref[j, 1], hy, ly)
+                    dz = x2 - nl_ref[j, 2]
+                    if _in_reach(dx, dy, dz, par):
+                        if cnt[i] >= cap:
+                            return False
+                        lst[i, cnt[i]] = j
+                        cnt[i] += 1
+                j = rcl.nxt[j]
+    return True
+
+
+@njit(cache=True)
+def make_lists(pos, cl, rmax, skin, skin_z):
+    """`NeighbourLists` of reach ``rmax + skin`` for the spheres of ``cl`` at ``pos``
+    (`lists_fit` must hold), growing the capacity until every list fits; empty ones (of
+    the same type) if ``skin <= 0``."""
+    n = pos.shape[0]
+    gi = cl.gi
+    gf = cl.gf
+    if skin <= 0.0:  # no lists (the cell scan is used): empty arrays of the same types
+        gi0 = np.ones(3, dtype=np.int64)
+        return NeighbourLists(
+            np.empty((0, 3)),
+            empty_cells(0, gi0, gf.copy()),
+            np.empty((0, 1), dtype=np.int32),
+            np.empty(0, dtype=np.int64),
+            np.empty(0, dtype=np.int64),
+            np.empty((0, 3), dtype=np.int64),
+            np.zeros(8),
+            np.zeros(1, dtype=np.int64),
+        )
+    # cells as wide as the reach in each direction
+    reach_xy = rmax + skin + 1e-9
+    reach_z = rmax + skin_z + 1e-9
+    lx = gf[0]
+    ly = gf[1]
+    nx = int(math.floor(lx / reach_xy))
+    ny = int(math.floor(ly / reach_xy))
+    zspan = gi[2] * gf[5]
+    nz = max(3, int(math.floor(zspan / reach_z)) + 1)
+    gi_r = np.array([nx, ny, nz], dtype=np.int64)
+    gf_r = np.array([lx, ly, gf[2], lx / nx, ly / ny, reach_z], dtype=np.float64)
+    rl = rmax + 1e-9
+    par = np.array([skin, skin_z, rl, 0.0, 0.5 * skin, 0.5 * skin_z, rl + skin_z, (rl + skin) ** 2])
+    ref = pos.copy()
+    rcl = build_cells(ref, np.ones(n, dtype=np.bool_), gi_r, gf_r)
+    cells = np.empty(27, dtype=np.int64)
+    cnt = np.zeros(n, dtype=np.int64)
+    cap = LIST_START
+    lst = np.empty((n, cap), dtype=np.int32)
+    while not _fill_lists(ref, rcl, lst, cnt, par, cells):
+        cap *= 2
+        lst = np.empty((n, cap), dtype=np.int32)
+    # the cells' insertion order of cl: the head entered last
+    stamp = np.zeros(n, dtype=np.int64)
+    for c in range(cl.head.shape[0]):
+        j = cl.head[c]
+        k = 0
+        while j >= 0:
+            stamp[j] = -k
+            k += 1
+            j = cl.nxt[j]
+    cxyz = np.empty((n, 3), dtype=np.int64)
+    for j in range(n):
+        _set_cxyz(j, cl, cxyz)
+    return NeighbourLists(ref, rcl, lst, cnt, stamp, cxyz, par, np.zeros(1, dtype=np.int64))
+
+
+@njit(cache=True)
+def grow_lists(nl, cells):
+    """``nl`` with lists of twice the capacity, refilled from the references."""
+    cap = nl.lst.shape[1]
+    while True:
+        cap *= 2
+        lst = np.empty((nl.ref.shape[0], cap), dtype=np.int32)
+        if _fill_lists(nl.ref, nl.rcl, lst, nl.cnt, nl.par, cells):
+            break
+    return NeighbourLists(nl.ref, nl.rcl, lst, nl.cnt, nl.stamp, nl.cxyz, nl.par, nl.clock)
+
+
+@njit(cache=True, _nrt=False)
+def _set_cxyz(j, cl, cxyz):
+    c = cl.cell[j]
+    nz = cl.gi[2]
+    ny = cl.gi[1]
+    cxyz[j, 2] = c % nz
+    cxyz[j, 1] = (c // nz) % ny
+    cxyz[j, 0] = c // (nz * ny)
+
+
+@njit(cache=True, _nrt=False)
+def note_cell(i, c_before, cl, nl):
+    """After sphere ``i`` moved: if `cell_update` moved it to another cell of ``cl`` (to
+    that cell's head), give it the next stamp and its new cell coordinates."""
+    if cl.cell[i] != c_before:
+        nl.clock[0] += 1
+        nl.stamp[i] = nl.clock[0]
+        _set_cxyz(i, cl, nl.cxyz)
+
+
+@njit(cache=True, _nrt=False)
+def must_rereference(i, pos, nl):
+    """Whether sphere ``i`` has moved from its reference by more than ``skin / 2``
+    horizontally or ``skin_z / 2`` vertically."""
+    lx = nl.rcl.gf[0]
+    ly = nl.rcl.gf[1]
+    dx = min_image(pos[i, 0] - nl.ref[i, 0], 0.5 * lx, lx)
+    dy = min_image(pos[i, 1] - nl.ref[i, 1], 0.5 * ly, ly)
+    dz = pos[i, 2] - nl.ref[i, 2]
+    h = nl.par[4]
+    return dx * dx + dy * dy > h * h or abs(dz) > nl.par[5]
+
+
+@njit(cache=True, _nrt=False)
+def rereference(i, pos, nl, cells):
+    """Sphere ``i``'s reference := its position; its list rebuilt from the cell list of
+    the references and ``i`` removed from / added to its neighbours' lists. Returns
+    ``False`` if a list would overflow (the caller then refills every list with a larger
+    capacity, `grow_lists`, which the updated references make consistent)."""
+    lst = nl.lst
+    cnt = nl.cnt
+    ref = nl.ref
+    rcl = nl.rcl
+    cap = lst.shape[1]
+    for a in range(cnt[i]):
+        j = lst[i, a]
+        for b in range(cnt[j]):
+            if lst[j, b] == i:
+                cnt[j] -= 1
+                lst[j, b] = lst[j, cnt[j]]
+                break
+    cnt[i] = 0
+    ref[i, 0] = pos[i, 0]
+    ref[i, 1] = pos[i, 1]
+    ref[i, 2] = pos[i, 2]
+    cell_update(i, ref, rcl)
+    par = nl.par
+    lx = rcl.gf[0]
+    ly = rcl.gf[1]
+    hx = 0.5 * lx
+    hy = 0.5 * ly
+    x0 = ref[i, 0]
+    x1 = ref[i, 1]
+    x2 = ref[i, 2]
+    nc = _reference_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, par)
+    m = 0
+    for k in range(nc):
+        j = rcl.head[cells[k]]
+        while j >= 0:
+            if j != i:
+                dx = min_image(x0 - ref[j, 0], hx, lx)
+                dy = min_image(x1 - ref[j, 1], hy, ly)
+                dz = x2 - ref[j, 2]
+                if _in_reach(dx, dy, dz, par):
+                    if m >= cap or cnt[j] >= cap:
+                        cnt[i] = m
+                        return False
+                    lst[i, m] = j
+                    m += 1
+                    lst[j, cnt[j]] = i
+                    cnt[j] += 1
+            j = rcl.nxt[j]
+    cnt[i] = m
+    return True
+
+
+@njit(cache=True, _nrt=False)
+def list_gather(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec, keys):
+    """`gather` from sphere ``i``'s neighbour list: the same neighbours, displacements
+    and order (sorted by the scan rank of their cell of ``cl`` around the sphere's, then
+    by latest entry into that cell), ``keys`` a scratch array like ``ids``. The point must
+    be sphere ``i``'s position (its cell ``cl.cell[i]``); returns -1 if more than
+    ``ids.shape[0]`` neighbours.
+
+    The scan is branch-free (each candidate written, the count advanced when it is in
+    reach; the minimum image subtracts ``lx``, ``-lx`` or ``0``, which is `min_image` to
+    the bit, signed zeros included), so that it is not limited by mispredictions."""
+    lx = cl.gf[0]
+    ly = cl.gf[1]
+    hx = 0.5 * lx
+    hy = 0.5 * ly
+    r2 = rmax * rmax
+    cap = ids.shape[0]
+    lst = nl.lst
+    ln = nl.cnt[i]
+    cnt = 0
+    if ln < cap:
+        for a in range(ln):
+            j = lst[i, a]
+            dx = x0 - pos[j, 0]
+            dx -= lx if dx > hx else (-lx if dx < -hx else 0.0)
+            dy = x1 - pos[j, 1]
+            dy -= ly if dy > hy else (-ly if dy < -hy else 0.0)
+            dz = x2 - pos[j, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            ids[cnt] = j
+            dvec[cnt, 0] = dx
+            dvec[cnt, 1] = dy
+            dvec[cnt, 2] = dz
+            cnt += d2 <= r2
+    else:
+        for a in range(ln):
+            j = lst[i, a]
+            dx = min_image(x0 - pos[j, 0], hx, lx)
+            dy = min_image(x1 - pos[j, 1], hy, ly)
+            dz = x2 - pos[j, 2]
+            if dx * dx + dy * dy + dz * dz <= r2:
+                if cnt >= cap:
+                    return -1
+                ids[cnt] = j
+                dvec[cnt, 0] = dx
+                dvec[cnt, 1] = dy
+                dvec[cnt, 2] = dz
+                cnt += 1
+    # sort into the cell scan's order (insertion sort: a few neighbours)
+    nx = cl.gi[0]
+    ny = cl.gi[1]
+    cxyz = nl.cxyz
+    stamp = nl.stamp
+    ix0 = cxyz[i, 0]
+    iy0 = cxyz[i, 1]
+    iz0 = cxyz[i, 2]
+    for a in range(cnt):
+        j = ids[a]
+        ex = cxyz[j, 0] - ix0
+        if ex > 1:
+            ex -= nx
+        elif ex < -1:
+            ex += nx
+        ey = cxyz[j, 1] - iy0
+        if ey > 1:
+            ey -= ny
+        elif ey < -1:
+            ey += ny
+        rank = (ex + 1) * 9 + (ey + 1) * 3 + (cxyz[j, 2] - iz0 + 1)
+        key = (rank << 42) + ((1 << 41) - stamp[j])
+        ddx = dvec[a, 0]
+        ddy = dvec[a, 1]
+        ddz = dvec[a, 2]
+        b = a
+        while b > 0 and keys[b - 1] > key:
+            keys[b] = keys[b - 1]
+            ids[b] = ids[b - 1]
+            dvec[b, 0] = dvec[b - 1, 0]
+            dvec[b, 1] = dvec[b - 1, 1]
+            dvec[b, 2] = dvec[b - 1, 2]
+            b -= 1
+        keys[b] = key
+        ids[b] = j
+        dvec[b, 0] = ddx
+        dvec[b, 1] = ddy
+        dvec[b, 2] = ddz
+    return cnt

@@ -34,10 +34,23 @@ bisections, ``C_NUDGE`` nudges, ``C_STALLED`` stalled turns (zero-length moves, 
 followed by a nudge), ``C_TRIANGLE_ONLY`` spheres stabilised by the triangle rule but not
 by force balance, ``C_FINAL_INVALID`` stable spheres whose recorded triplet failed the
 final check (made unstable), ``C_OVERFLOW`` neighbour buffer overflows, ``C_TURNS``
-turns taken.
+turns taken, ``C_REREF`` re-references of the neighbour lists, ``C_LIST_GROW`` times
+they grew.
 
 The per-turn scratch arrays, the counters and the roll history travel together as one
 `TurnWorkspace` (`make_workspace`).
+
+**Neighbour lists.** A turn needs the spheres within ``1 + step + contact_tol`` of the
+turning sphere. `sequential_deposit` scans the 27 cells around it (`sim.engine.cells.gather`,
+~20 spheres scanned for ~3 in reach); `collective_drop` scans a per-sphere list instead
+(`sim.engine.cells.NeighbourLists`: ~10 spheres), kept with a skin, ``DROP_SKIN``
+horizontally and ``DROP_SKIN_Z`` vertically: the drop and roll moves spheres mostly
+down, so a tall skin re-references a sphere about every 12th turn (against every 6th with
+the same list length and a round skin of 0.3). The lists return the neighbours of the
+cell scan, in its order (sorted by cell rank and time of entry into the cell), so every
+contact list, first contact and nudge is the same and the packings are bit for bit those
+of the cell scan (tests/sim/engine/test_drop_lists.py compares the two). Boxes narrower
+than three list cells use the cell scan.
 
 **Kernels without reference counting.** A turn allocates nothing, so `sphere_turn` and
 every kernel it calls (here, in `sim.engine.cells` and `sim.engine.geometry`) are compiled
@@ -64,7 +77,21 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .cells import cell_index, cell_insert, cell_update, gather, min_image, wrap
+from .cells import (
+    cell_index,
+    cell_insert,
+    cell_update,
+    gather,
+    grow_lists,
+    list_gather,
+    lists_fit,
+    make_lists,
+    min_image,
+    must_rereference,
+    note_cell,
+    rereference,
+    wrap,
+)
 from .geometry import (
     FLOOR_ID,
     arc_clear,
@@ -81,6 +108,10 @@ MAX_CONTACTS = 8
 NB_CAP = 256
 LAM_MIN = 1e-12
 NUDGE = 1e-7
+#: Skins of the drop and roll's neighbour lists, horizontal and vertical
+#: (`sim.engine.cells.NeighbourLists`).
+DROP_SKIN = 0.15
+DROP_SKIN_Z = 0.7
 
 # engine counters (indices into the counters array)
 C_GUARD = 0
@@ -90,7 +121,9 @@ C_TRIANGLE_ONLY = 3
 C_FINAL_INVALID = 4
 C_OVERFLOW = 5
 C_TURNS = 6
-N_COUNTERS = 7
+C_REREF = 7
+C_LIST_GROW = 8
+N_COUNTERS = 9
 
 CRIT_CONE = 0
 CRIT_TRIANGLE = 1
@@ -199,7 +232,17 @@ def sphere_turn(i, pos, cl, step, ctol, crit, ws):
     ``last_hit[i]`` is the sphere that ``i``'s previous move, a roll on the two spheres
     ``last_pair[i]``, stopped at (first contact), ``-1`` if that move ended otherwise;
     the triangle rule tests the triplet made of those three (both in the workspace
-    ``ws``, a `TurnWorkspace`)."""
+    ``ws``, a `TurnWorkspace`). The neighbours come from the cell scan (`gather`)."""
+    rmax = 1.0 + step + ctol + 1e-9
+    nb = gather(i, pos[i, 0], pos[i, 1], pos[i, 2], pos, cl, rmax, ws.ids, ws.dvec, ws.cells)
+    return turn_of(i, nb, pos, cl, step, ctol, crit, ws)
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def turn_of(i, nb, pos, cl, step, ctol, crit, ws):
+    """`sphere_turn` of sphere ``i`` given its ``nb`` neighbours within
+    ``1 + step + ctol + 1e-9`` in ``ws.ids``/``ws.dvec``, in the order of the cell scan
+    (`gather`; ``nb < 0``: the neighbour buffer overflowed)."""
     ids = ws.ids
     dvec = ws.dvec
     cidx = ws.cidx
@@ -215,8 +258,6 @@ def sphere_turn(i, pos, cl, step, ctol, crit, ws):
     x0 = pos[i, 0]
     x1 = pos[i, 1]
     x2 = pos[i, 2]
-    rmax = 1.0 + step + ctol + 1e-9
-    nb = gather(i, x0, x1, x2, pos, cl, rmax, ids, dvec, ws.cells)
     if nb < 0:
         counters[C_OVERFLOW] += 1
         return ST_ERROR
@@ -563,6 +604,94 @@ def triplet_valid(i, sup, pos, gf, ctol, crit, eps):
     return triangle_contains(-ax, -ay, -bx, -by, -cx, -cy, eps)
 
 
+@njit(cache=True, _nrt=False)
+def _drop_round(
+    order,
+    act,
+    na,
+    o0,
+    t0,
+    pos,
+    stable,
+    sup,
+    mcount,
+    seen,
+    cl,
+    nl,
+    use_lists,
+    rmax,
+    step,
+    ctol,
+    crit,
+    turns_each,
+    ws,
+    nkeys,
+    resume,
+):
+    """The turns of a round of `collective_drop`: spheres ``act[order[o]]`` for ``o`` from
+    ``o0`` (from its turn ``t0``; ``t0 > 0``: resumed, its support already checked). With
+    neighbour lists (``use_lists``, `sim.engine.cells.NeighbourLists` ``nl``), returns
+    True when a list would overflow, after the turn that re-referenced a sphere, with
+    ``resume`` = where to go on once the lists have grown; False when the round is
+    done."""
+    gf = cl.gf
+    sup_out = ws.sup_out
+    for o in range(o0, na):
+        i = act[order[o]]
+        t_first = 0
+        if o == o0 and t0 > 0:
+            t_first = t0
+        elif stable[i]:
+            if triplet_valid(i, sup[i], pos, gf, ctol, crit, 1e-12):
+                for k in range(3):
+                    j = sup[i, k]
+                    if j >= 0:
+                        seen[i, k] = mcount[j]
+                continue
+            stable[i] = False
+            sup[i, 0] = -1
+            sup[i, 1] = -1
+            sup[i, 2] = -1
+        for t in range(t_first, turns_each):
+            full = False
+            if use_lists:
+                c_before = cl.cell[i]
+                nb = list_gather(
+                    i, pos[i, 0], pos[i, 1], pos[i, 2], pos, cl, nl, rmax, ws.ids, ws.dvec, nkeys
+                )
+                st = turn_of(i, nb, pos, cl, step, ctol, crit, ws)
+                note_cell(i, c_before, cl, nl)
+                if must_rereference(i, pos, nl):
+                    ws.counters[C_REREF] += 1
+                    full = not rereference(i, pos, nl, ws.cells)
+            else:
+                st = sphere_turn(i, pos, cl, step, ctol, crit, ws)
+            done = False
+            if st == ST_STABLE or st == ST_STABLE_TRIANGLE:
+                stable[i] = True
+                for k in range(3):
+                    sup[i, k] = sup_out[k]
+                    j = sup_out[k]
+                    if j >= 0:
+                        seen[i, k] = mcount[j]
+                done = True
+            if st == ST_MOVED or st == ST_NUDGED:
+                mcount[i] += 1
+            if st == ST_ERROR:
+                done = True
+            if full:
+                if done or t + 1 >= turns_each:
+                    resume[0] = o + 1
+                    resume[1] = 0
+                else:
+                    resume[0] = o
+                    resume[1] = t + 1
+                return True
+            if done:
+                break
+    return False
+
+
 @njit(cache=True)
 def collective_drop(
     pos,
@@ -578,6 +707,8 @@ def collective_drop(
     turns_each,
     seed,
     counters,
+    skin=DROP_SKIN,
+    skin_z=DROP_SKIN_Z,
 ):
     """Stage 3 of a cycle: rounds in order of increasing height; in each, every sphere that
     is unstable, or stable on a support that has moved since, takes ``turns_each`` turns
@@ -585,17 +716,23 @@ def collective_drop(
     at a time). Returns the number of rounds. Unstable spheres left after ``max_rounds``
     keep ``stable = False`` and ``sup = -1``. ``scan`` is the order in which spheres are
     listed each round before the (stable) sort by height, which breaks ties of height;
-    the identity unless the spheres were renumbered for memory locality."""
+    the identity unless the spheres were renumbered for memory locality. ``skin``,
+    ``skin_z``: the neighbour lists' skins (module docstring; ``skin <= 0``: the cell
+    scan); they change the speed only, never the result."""
     np.random.seed(seed)
     n = pos.shape[0]
     mcount = np.zeros(n, dtype=np.int64)
     seen = np.zeros((n, 3), dtype=np.int64)
     ws = make_workspace(n, counters)
-    sup_out = ws.sup_out
     gf = cl.gf
     act = np.empty(n, dtype=np.int64)
     keys = np.empty(n)
     ow = order_workspace(n)
+    rmax = 1.0 + step + ctol + 1e-9
+    use_lists = skin > 0.0 and lists_fit(cl, rmax, skin, skin_z)
+    nl = make_lists(pos, cl, rmax, skin if use_lists else 0.0, skin_z)
+    nkeys = np.empty(NB_CAP, dtype=np.int64)
+    resume = np.zeros(2, dtype=np.int64)
     rounds = 0
     for _r in range(max_rounds):
         na = 0
@@ -620,33 +757,37 @@ def collective_drop(
             keys[a] = pos[act[a], 2]
         # stable by height (ties in scan order), as argsort(kind="mergesort"), faster
         order = height_order(keys, na, ow[0], ow[1], ow[2], ow[3], ow[4])
-        for o in range(na):
-            i = act[order[o]]
-            if stable[i]:
-                if triplet_valid(i, sup[i], pos, gf, ctol, crit, 1e-12):
-                    for k in range(3):
-                        j = sup[i, k]
-                        if j >= 0:
-                            seen[i, k] = mcount[j]
-                    continue
-                stable[i] = False
-                sup[i, 0] = -1
-                sup[i, 1] = -1
-                sup[i, 2] = -1
-            for _t in range(turns_each):
-                st = sphere_turn(i, pos, cl, step, ctol, crit, ws)
-                if st == ST_STABLE or st == ST_STABLE_TRIANGLE:
-                    stable[i] = True
-                    for k in range(3):
-                        sup[i, k] = sup_out[k]
-                        j = sup_out[k]
-                        if j >= 0:
-                            seen[i, k] = mcount[j]
-                    break
-                if st == ST_MOVED or st == ST_NUDGED:
-                    mcount[i] += 1
-                if st == ST_ERROR:
-                    break
+        # the round's turns (a kernel without reference counting), resumed after a
+        # neighbour list grew
+        o0 = 0
+        t0 = 0
+        while _drop_round(
+            order,
+            act,
+            na,
+            o0,
+            t0,
+            pos,
+            stable,
+            sup,
+            mcount,
+            seen,
+            cl,
+            nl,
+            use_lists,
+            rmax,
+            step,
+            ctol,
+            crit,
+            turns_each,
+            ws,
+            nkeys,
+            resume,
+        ):
+            nl = grow_lists(nl, ws.cells)
+            counters[C_LIST_GROW] += 1
+            o0 = resume[0]
+            t0 = resume[1]
     final_check(pos, is_base, stable, sup, gf, ctol, crit, counters)
     return rounds
 
