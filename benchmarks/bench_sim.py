@@ -11,7 +11,10 @@ earlier versions, `sim.engine.compression.GENERATORS`), plus the fitted
 exponent of cost against N. Every size runs in a fresh process (so that its peak memory
 is its own) which also measures the baseline: one numpy brute-force pass of all N^2
 minimum-image pair distances of N = 2200 points (counting contacts), best of 5. The
-machine may be shared: compare ratios, not seconds. Everything runs on one thread.
+machine may be shared: compare ratios, not seconds. Everything runs on one thread, except
+with ``--threads K``: the MC of packings with more than ``mc_block`` mobile spheres then
+runs its tiles on K threads (`sim.engine.domains`; the same result), and its MC rates are
+per wall second.
 
 Run: ``python benchmarks/bench_sim.py [--quick] [--sizes 500,2200] [--cycles K]
 [--mc-block K] [--parallel]`` (``--parallel``: two N = 2200 chains at once, one per
@@ -61,11 +64,13 @@ def mc_throughput(
     sweeps: int,
     generator: str | None = None,
     block: int | None | str = "params",
+    threads: int = 1,
 ) -> float:
-    """Trial moves per CPU second of the MC kernel on the packing ``p`` as it is (with
-    the random stream ``generator``, default the one `sim.restructure` uses, and trial
-    spheres drawn in blocks of ``block``: ``params.mc_block`` by default, None for a
-    uniform choice among all mobile spheres)."""
+    """Trial moves per CPU second (per wall second with ``threads > 1``) of the MC kernel
+    on the packing ``p`` as it is (with the random stream ``generator``, default the one
+    `sim.restructure` uses, and trial spheres on tiles of about ``block``:
+    ``params.mc_block`` by default, None for a uniform choice among all mobile
+    spheres; the tiles on ``threads`` threads)."""
     if block == "params":
         block = params.mc_block
     comp = importlib.import_module("sim.engine.compression")
@@ -97,6 +102,7 @@ def mc_throughput(
             skin,
             generator=generator,
             block=block,
+            threads=threads,
         )
 
     run(pos.copy(), 1)  # compile / cache load
@@ -104,12 +110,15 @@ def mc_throughput(
     for _ in range(2):
         q = pos.copy()
         c0 = time.process_time()
-        _acc, tried, _done, _ = run(q, sweeps)
-        best = min(best, time.process_time() - c0)
+        t0 = time.perf_counter()
+        _acc, tried, _done, _, _ = run(q, sweeps)
+        best = min(best, (time.process_time() - c0) if threads == 1 else (time.perf_counter() - t0))
     return tried / best
 
 
-def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> dict:
+def bench(
+    n: int, cycles: int, params: sim.RestructureParams, seed: int = 0, threads: int = 1
+) -> dict:
     side = 10.0 * math.sqrt(n / 2200.0)
     t0 = time.perf_counter()
     p = sim.deposit(n, lx=side, ly=side, seed=seed)
@@ -120,20 +129,23 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
     # and with numba's Mersenne Twister of earlier versions
     phi_dep = float(sim.volume_fraction(p))
     rate_dep = mc_throughput(p, params, mc_sw, generator="xoshiro256**")
-    rate_dep_mt = mc_throughput(p, params, mc_sw, generator="mt19937")
+    rate_dep_mt = mc_throughput(p, params, mc_sw, generator="mt19937", block=None)
     # and with the uniform choice among all mobile spheres (one block, as N <= mc_block)
     n_mob = int(np.count_nonzero(~np.asarray(p.is_base)))
     rate_dep_uni = (
         mc_throughput(p, params, mc_sw, block=None) if n_mob > params.mc_block else rate_dep
     )
-    p = sim.restructure(p, params, seed=[seed, 0])  # warm-up (and numba compile)
+    p = sim.restructure(p, params, seed=[seed, 0], threads=threads)  # warm-up (and compile)
     tot = cpu = dil = mc = drop = 0.0
+    boundary = mc_tried = 0
     unstable = []
     rounds = []
     for c in range(cycles):
         t0 = time.perf_counter()
         c0 = time.process_time()
-        p, info = sim.restructure(p, params, seed=[seed, c + 1], return_info=True)
+        p, info = sim.restructure(
+            p, params, seed=[seed, c + 1], return_info=True, threads=threads
+        )
         tot += time.perf_counter() - t0
         cpu += time.process_time() - c0
         dil += info.t_dilation
@@ -141,8 +153,10 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
         drop += info.t_drop
         unstable.append(info.n_unstable)
         rounds.append(info.rounds)
+        boundary += info.mc_boundary_rejections
+        mc_tried += info.mc_sweeps_done * n_mob
     k = float(cycles)
-    mc_rate = mc_throughput(p, params, mc_sw)
+    mc_rate = mc_throughput(p, params, mc_sw, threads=threads)
     # peak memory of the simulation, before the baseline's N^2 arrays
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     tb, tb_cpu = baseline()
@@ -166,6 +180,7 @@ def bench(n: int, cycles: int, params: sim.RestructureParams, seed: int = 0) -> 
         mc_rate_deposit_mt=rate_dep_mt,
         mc_rate_deposit_uniform=rate_dep_uni,
         peak_bytes=peak,
+        boundary_fraction=boundary / max(mc_tried, 1),
     )
 
 
@@ -225,6 +240,12 @@ def main() -> None:
         action="store_true",
         help="also measure two N = 2200 chains run at once (both cores) against one alone",
     )
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="threads of the MC's tiles (N_mobile > mc_block; default 1)",
+    )
     ap.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--chain", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=1, help=argparse.SUPPRESS)
@@ -238,7 +259,7 @@ def main() -> None:
             ap.error(f"--mc-generator must be one of {comp.GENERATORS}")
         comp.MC_GENERATOR = args.mc_generator
     if args.one is not None:
-        print(json.dumps(bench(args.one, args.cycles, params)))
+        print(json.dumps(bench(args.one, args.cycles, params, threads=args.threads)))
         return
     if args.chain is not None:
         print(json.dumps(cycles_only(args.chain, args.cycles, params, args.seed)))
@@ -252,7 +273,7 @@ def main() -> None:
     print(
         "baseline b = numpy brute-force pair distances of 2200 points (best of 5, measured "
         "in each size's own process); times per cycle, mean of "
-        f"{cycles} cycles after a warm-up cycle; one thread"
+        f"{cycles} cycles after a warm-up cycle; MC tiles on {args.threads} thread(s)"
     )
     head = (
         f"{'N':>7} {'cell':>6} {'s/cycle':>8} {'x b':>6} {'CPU x b':>8} {'dilation':>9} "
@@ -264,7 +285,8 @@ def main() -> None:
         out = subprocess.run(
             [sys.executable, __file__, "--one", str(n), "--cycles", str(cycles)]
             + ([] if args.mc_generator is None else ["--mc-generator", args.mc_generator])
-            + ([] if args.mc_block is None else ["--mc-block", str(args.mc_block)]),
+            + ([] if args.mc_block is None else ["--mc-block", str(args.mc_block)])
+            + ["--threads", str(args.threads)],
             check=True,
             capture_output=True,
             text=True,
@@ -286,7 +308,8 @@ def main() -> None:
             f"{r['phi_deposit']:.3f}): {r['mc_rate_deposit']:.3g} trial moves / CPU s "
             f"(xoshiro256**), {r['mc_rate_deposit_mt']:.3g} (Mersenne Twister), "
             f"{r['mc_rate_deposit_uniform']:.3g} (uniform choice of the trial sphere, "
-            f"no blocks; the same figure when N <= mc_block = {params.mc_block})"
+            f"no tiles; the same figure when N <= mc_block = {params.mc_block}); MC "
+            f"trials lost at tile boundaries {100 * r['boundary_fraction']:.2f} %"
         )
     if args.parallel:
         extra = [] if args.mc_block is None else ["--mc-block", str(args.mc_block)]

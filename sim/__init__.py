@@ -35,6 +35,7 @@ from .engine.invariants import check_packing as check_packing
 from .engine.restructure import CycleInfo as CycleInfo
 from .engine.restructure import RestructureParams as RestructureParams
 from .engine.restructure import restructure as restructure
+from .engine.restructure import set_mc_threads as set_mc_threads
 from .observables import bulk_mask as bulk_mask
 from .observables import bulk_slab as bulk_slab
 from .observables import contacts as contacts

@@ -19,7 +19,6 @@ is second order in the amplitude spacing and is not included in the error bars.
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -162,12 +161,9 @@ def calibrate(
             for sp in tqdm(specs, desc="calibrate", unit="A", disable=not progress)
         ]
     else:
-        from concurrent.futures import ProcessPoolExecutor
+        from .pool import process_pool
 
-        # forkserver: never fork a process that may run threads (JAX, Dask, BLAS)
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["sim"])  # import once in the server, not per worker
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+        with process_pool(workers) as ex:
             futs = [ex.submit(_one_amplitude, initial, sp, cycles, False) for sp in specs]
             results = [f.result() for f in tqdm(futs, desc="calibrate", disable=not progress)]
     pd = base.to_dict()

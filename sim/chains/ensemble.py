@@ -29,7 +29,6 @@ import datetime
 import inspect
 import itertools
 import json
-import multiprocessing
 import os
 import time
 import tomllib
@@ -234,12 +233,11 @@ def run_ensemble(
             for job in jobs:  # one chain at a time: its own progress bar over cycles
                 results.append(_run_one(job, progress))
         else:
-            from concurrent.futures import ProcessPoolExecutor, as_completed
+            from concurrent.futures import as_completed
 
-            # forkserver: never fork a process that may run threads (JAX, Dask, BLAS)
-            ctx = multiprocessing.get_context("forkserver")
-            ctx.set_forkserver_preload(["sim"])  # import once in the server, not per worker
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+            from .pool import process_pool
+
+            with process_pool(workers) as ex:
                 futs = [ex.submit(_run_one, job) for job in jobs]
                 for fut in tqdm(
                     as_completed(futs), total=len(futs), disable=not progress, desc="chains"

@@ -31,24 +31,17 @@ seeded from the stage's seed through a `numpy.random.SeedSequence`
 (`sim.engine.streams`), inline in the kernel: a few ns per trial instead of ~55 ns
 through numba's global Mersenne Twister, the stream of earlier versions (still
 selectable, `GENERATORS`). The chain is the same in law (same proposal, same
-acceptance rule); the numbers differ. One thread: the stream does not depend on the
-thread count.
+acceptance rule); the numbers differ.
 
-**Blocks.** With more than ``block`` mobile spheres (`sim.RestructureParams.mc_block`,
-default 8192), the mobile spheres are taken in cell order (the order of ``pos``, which
-the caller sorts by cell) and cut into blocks of ``block``; each sweep draws a random
-order of the blocks (Fisher-Yates from the same stream) and gives each block as many
-trials as it has spheres, each trial picking a sphere of the block uniformly. Every
-trial is a single-sphere Metropolis move with the same proposal and acceptance, and every
-sphere gets, in expectation, one trial per sweep, as with the uniform choice. The blocks
-are cut from the positions at the start of the stage and kept for it: a chain run for its
-stationary law would have to draw its partition independently of the state, but the stage
-is a compression protocol of ``sweeps`` sweeps, and what it produces is compared with the
-uniform choice on whole restructuring chains (tests/sim/engine/test_mc_stream.py: Z, Phi
-and the mutual-pair fraction agree within their errors). A block's positions, references
-and lists (~2 MB at 8192 spheres) stay in cache instead of each trial missing it. With
-at most ``block`` mobile spheres there is one block and the stream is exactly the one
-of a uniform choice among all of them.
+**Tiles.** With more than ``block`` mobile spheres (`sim.RestructureParams.mc_block`,
+default 8192), the trials of a sweep run on checkerboard tiles of about ``block``
+spheres (`sim.engine.domains`): each a single-sphere Metropolis move with the same
+proposal and acceptance, restricted to the sphere's tile, with a random shift of the
+tiling every sweep; the tiles of one colour run on several threads, and every tile
+draws from its own stream, so the result does not depend on the thread count. A tile's
+positions, references and lists stay in cache instead of each trial missing it. With at
+most ``block`` mobile spheres (or a box too narrow for two tiles per side) the trial
+sphere is drawn uniformly among all of them, on one thread, from the stage's stream.
 
 **Memory layout.** Each sphere's position and reference sit in one 64-byte row of a
 work array, and each list row starts with its length, so that a trial touches about one
@@ -183,20 +176,6 @@ def _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
 
 
 @njit(cache=True)
-def _rereference_or_grow(i, W, rcl, mobile, is_mobile, nbl, d2buf, cells, rlist, bound):
-    """`_rereference` sphere i; when a list fills up, every list twice as long and
-    rebuilt from the references. Returns the lists (an empty array: a list outgrew its
-    bound, only possible with overlapping spheres)."""
-    if _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
-        return nbl
-    n = W.shape[0]
-    while True:
-        nbl = _grown(nbl, n, bound)
-        if nbl.shape[0] == 0 or _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
-            return nbl
-
-
-@njit(cache=True)
 def _grown(nbl, n, bound):
     """Lists twice as long (at most ``bound``), or an empty array when already at it."""
     cap = nbl.shape[1] - 1
@@ -221,11 +200,13 @@ def mc_compress(
     *,
     generator: str | None = None,
     block: int | None = None,
-) -> tuple[int, int, int, int]:
+    threads: int = 1,
+) -> tuple[int, int, int, int, int]:
     """The Metropolis compression (module docstring) on the grid ``(gi, gf)`` (cell
     sides ``>= 1 + skin``; lists of initial capacity ``list_start``). Moves ``pos`` in
-    place; returns ``(accepted, tried, sweeps_done, rereferences)``, ``accepted = -1`` if
-    a list outgrew its bound (only possible with overlapping spheres).
+    place; returns ``(accepted, tried, sweeps_done, rereferences, boundary)``, ``accepted
+    = -1`` if a list outgrew its bound (only possible with overlapping spheres);
+    ``boundary`` counts the trials rejected for leaving their tile (0 without tiles).
 
     ``generator`` (default `MC_GENERATOR`): ``"xoshiro256**"``, the stream
     `sim.engine.streams.stream_state` ``(seed)`` drawn inline (the sphere by
@@ -235,8 +216,10 @@ def mc_compress(
     stream of earlier versions, kept for the comparison of the two chains. Both draw
     the same move distribution and acceptance rule: the chains agree in law.
 
-    ``block`` (default: one block, whatever the size): trial spheres are drawn block by
-    block (module docstring) when there are more mobile spheres than that."""
+    ``block`` (default: none, whatever the size): with more mobile spheres than that, the
+    trials run on checkerboard tiles of about ``block`` spheres (`sim.engine.domains`;
+    xoshiro256** only), the tiles of one colour on ``threads`` threads: the result does
+    not depend on ``threads``."""
     gen = MC_GENERATOR if generator is None else generator
     if gen not in GENERATORS:
         raise ValueError(f"mc_compress: generator must be one of {GENERATORS}, got {gen!r}")
@@ -246,13 +229,149 @@ def mc_compress(
     nm = int(mobile.shape[0])
     if block is not None and (isinstance(block, bool) or int(block) != block or block < 1):
         raise ValueError(f"mc_compress: block must be an integer >= 1, got {block!r}")
-    if block is None or nm <= block:
-        block = max(nm, 1)
-    else:
-        mobile = np.sort(mobile)  # cell order: a block is a region of space
+    if isinstance(threads, bool) or int(threads) != threads or threads < 1:
+        raise ValueError(f"mc_compress: threads must be an integer >= 1, got {threads!r}")
+    if block is not None and nm > block:
+        if legacy:
+            raise ValueError(
+                "mc_compress: the tiles (more mobile spheres than block) draw from "
+                "xoshiro256** streams only; generator 'mt19937' needs block=None"
+            )
+        from .domains import mc_compress_tiled
+
+        args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin)
+        return mc_compress_tiled(*args, int(block), int(threads))
     state = stream_state(0 if legacy else seed)
     args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, state, legacy)
-    return _mc_kernel(*args, skin, list_start, int(block))
+    return (*_mc_kernel(*args, skin, list_start), 0)
+
+
+@njit(cache=True, inline="always")
+def _hits(i, x, y, z, W, nbl, lx, ly):
+    """Whether a sphere of i's list overlaps the point (its positions within ``skin / 2``
+    of its reference: exact for a point within ``skin / 2`` of ``ref_i``)."""
+    hx = 0.5 * lx
+    hy = 0.5 * ly
+    for b in range(1, nbl[i, 0] + 1):
+        j = nbl[i, b]
+        qx = min_image(x - W[j, _X], hx, lx)
+        qy = min_image(y - W[j, _X + 1], hy, ly)
+        qz = z - W[j, _X + 2]
+        if qx * qx + qy * qy + qz * qz < 1.0:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _near_reference(i, x, y, z, W, lx, ly, half2):
+    """Whether the point lies within ``skin / 2`` (``half2 = skin^2 / 4``) of ``ref_i``."""
+    ex = min_image(x - W[i, _R], 0.5 * lx, lx)
+    ey = min_image(y - W[i, _R + 1], 0.5 * ly, ly)
+    ez = z - W[i, _R + 2]
+    return ex * ex + ey * ey + ez * ez <= half2
+
+
+#: Outcomes of `_try_move`.
+REJECTED = 0
+ACCEPTED = 1
+GROW_THEN_RETRY = 2
+ACCEPTED_GROW = 3
+
+
+@njit(cache=True, inline="always")
+def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin):
+    """The geometric part of a trial of sphere i to the (wrapped) point ``(x, y, z)``,
+    whose floor and Metropolis tests passed: re-reference i first if the trial lies
+    farther than ``skin / 2`` from its reference (module docstring), test the overlaps,
+    move on success (re-referencing again if the move is longer than ``skin / 2``).
+    Returns the outcome and the re-references made. When a list fills up during a
+    re-reference the outcome says so: ``GROW_THEN_RETRY`` (grow the lists, rebuild them
+    from the references and call again with the same point: the trial goes on where it
+    stopped) or ``ACCEPTED_GROW`` (accepted; grow and rebuild the lists)."""
+    lx = rcl.gf[0]
+    ly = rcl.gf[1]
+    hx = 0.5 * lx
+    hy = 0.5 * ly
+    rlist = 1.0 + skin
+    half2 = 0.25 * skin * skin
+    rerefs = 0
+    ex = min_image(x - W[i, _R], hx, lx)
+    ey = min_image(y - W[i, _R + 1], hy, ly)
+    ez = z - W[i, _R + 2]
+    e2 = ex * ex + ey * ey + ez * ez
+    if e2 > half2 and (
+        W[i, _X] != W[i, _R] or W[i, _X + 1] != W[i, _R + 1] or W[i, _X + 2] != W[i, _R + 2]
+    ):
+        rerefs += 1
+        if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+            return GROW_THEN_RETRY, rerefs
+        ex = min_image(x - W[i, _R], hx, lx)
+        ey = min_image(y - W[i, _R + 1], hy, ly)
+        ez = z - W[i, _R + 2]
+        e2 = ex * ex + ey * ey + ez * ez
+    if e2 > half2:
+        # a trial longer than skin / 2 (delta > skin / sqrt(3)): every sphere within 1 of
+        # it has its reference within 1 + skin / 2
+        if _overlaps_by_reference(i, x, y, z, W, rcl, (1.0 + 0.5 * skin) ** 2, cells):
+            return REJECTED, rerefs
+    elif _hits(i, x, y, z, W, nbl, lx, ly):
+        return REJECTED, rerefs
+    W[i, _X] = x
+    W[i, _X + 1] = y
+    W[i, _X + 2] = z
+    if e2 > half2:
+        # keep every sphere within skin / 2 of its reference
+        rerefs += 1
+        if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+            return ACCEPTED_GROW, rerefs
+    return ACCEPTED, rerefs
+
+
+@njit(cache=True)
+def _grow_all(nbl, W, mobile, rcl, is_mobile, d2buf, cells, rlist, bound):
+    """Lists twice as long, rebuilt from the references (repeated until they fit);
+    empty when a list outgrew its bound (only possible with overlapping spheres)."""
+    n = W.shape[0]
+    while True:
+        nbl = _grown(nbl, n, bound)
+        if nbl.shape[0] == 0 or _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
+            return nbl
+
+
+@njit(cache=True)
+def work_arrays(pos, mobile, gi, gf, skin, capacity):
+    """The MC's work array ``W`` (positions and references, module docstring), the cell
+    list of the references, the mobile mask and the neighbour lists (``capacity``
+    entries each, grown towards `list_capacity` if needed; empty when a list outgrew
+    it, only possible with overlapping spheres)."""
+    n = pos.shape[0]
+    W = np.zeros((n, 8))
+    for k in range(n):
+        for d in range(3):
+            W[k, _X + d] = pos[k, d]
+            W[k, _R + d] = pos[k, d]
+    rcl = empty_cells(n, gi, gf)
+    for k in range(n):
+        cell_insert(k, cell_index(W[k, _R], W[k, _R + 1], W[k, _R + 2], gi, gf), rcl)
+    is_mobile = np.zeros(n, dtype=np.bool_)
+    for a in range(mobile.shape[0]):
+        is_mobile[mobile[a]] = True
+    bound = int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
+    nbl = np.empty((n, max(1, min(capacity, bound)) + 1), dtype=np.int32)
+    d2buf = np.empty(bound + 1)
+    cells = np.empty(27, dtype=np.int64)
+    if not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, 1.0 + skin):
+        nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, d2buf, cells, 1.0 + skin, bound)
+    return W, rcl, is_mobile, nbl
+
+
+@njit(cache=True)
+def mean_height(W, mobile):
+    """Mean height of the mobile spheres (the early stop's measure)."""
+    zsum = 0.0
+    for a in range(mobile.shape[0]):
+        zsum += W[mobile[a], _X + 2]
+    return zsum / max(mobile.shape[0], 1)
 
 
 @njit(cache=True)
@@ -271,137 +390,69 @@ def _mc_kernel(
     legacy,
     skin,
     list_start,
-    block,
 ):
-    """`mc_compress` (``legacy``: numba's global generator seeded with ``seed``; else the
-    xoshiro256** stream with state ``state``, advanced in place)."""
+    """`mc_compress` with the uniform choice of the trial sphere (``legacy``: numba's
+    global generator seeded with ``seed``; else the xoshiro256** stream with state
+    ``state``, advanced in place)."""
     if legacy:
         np.random.seed(seed)
     n = pos.shape[0]
     nm = mobile.shape[0]
     lx = gf[0]
     ly = gf[1]
-    hx = 0.5 * lx
-    hy = 0.5 * ly
-    W = np.zeros((n, 8))
-    for k in range(n):
-        for d in range(3):
-            W[k, _X + d] = pos[k, d]
-            W[k, _R + d] = pos[k, d]
-    rcl = empty_cells(n, gi, gf)
-    for k in range(n):
-        cell_insert(k, cell_index(W[k, _R], W[k, _R + 1], W[k, _R + 2], gi, gf), rcl)
-    is_mobile = np.zeros(n, dtype=np.bool_)
-    for a in range(nm):
-        is_mobile[mobile[a]] = True
+    W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, list_start)
+    if nbl.shape[0] == 0:
+        return -1, 0, 0, 0
     bound = int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
-    nbl = np.empty((n, max(1, min(list_start, bound)) + 1), dtype=np.int32)
     d2buf = np.empty(bound + 1)
     cells = np.empty(27, dtype=np.int64)
-    rlist = 1.0 + skin
-    while not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
-        nbl = _grown(nbl, n, bound)
-        if nbl.shape[0] == 0:
-            return -1, 0, 0, 0
-    half2 = 0.25 * skin * skin
-    rescan2 = (1.0 + 0.5 * skin) ** 2
     rerefs = 0
     acc = 0
     tried = 0
     done = 0
-    zsum = 0.0
-    for a in range(nm):
-        zsum += W[mobile[a], _X + 2]
-    z_ref = zsum / max(nm, 1)
-    nblocks = (nm + block - 1) // block
-    border = np.arange(max(nblocks, 1))
+    half2 = 0.25 * skin * skin
+    z_ref = mean_height(W, mobile)
     for sw in range(sweeps):
-        if nblocks > 1:  # a random order of the blocks for this sweep (Fisher-Yates)
-            for k in range(nblocks - 1, 0, -1):
-                r = np.random.randint(0, k + 1) if legacy else below(state, k + 1)
-                tmp = border[k]
-                border[k] = border[r]
-                border[r] = tmp
-        for bi in range(nblocks):
-            lo = border[bi] * block
-            size = min(nm - lo, block)
-            for _t in range(size):
-                if legacy:
-                    i = mobile[lo + np.random.randint(0, size)]
-                    dx = delta * (np.random.random() - 0.5)
-                    dy = delta * (np.random.random() - 0.5)
-                    dz = delta * (np.random.random() - 0.5)
-                    u = np.random.random()
-                else:
-                    i = mobile[lo + below(state, size)]
-                    dx = delta * (uniform(state) - 0.5)
-                    dy = delta * (uniform(state) - 0.5)
-                    dz = delta * (uniform(state) - 0.5)
-                    u = 0.0
-                tried += 1
-                z = W[i, _X + 2] + dz
-                if z < 0.5:
+        for _t in range(nm):
+            if legacy:
+                i = mobile[np.random.randint(0, nm)]
+                dx = delta * (np.random.random() - 0.5)
+                dy = delta * (np.random.random() - 0.5)
+                dz = delta * (np.random.random() - 0.5)
+                u = np.random.random()
+            else:
+                i = mobile[below(state, nm)]
+                dx = delta * (uniform(state) - 0.5)
+                dy = delta * (uniform(state) - 0.5)
+                dz = delta * (uniform(state) - 0.5)
+                u = 0.0
+            tried += 1
+            z = W[i, _X + 2] + dz
+            if z < 0.5:
+                continue
+            if dz > 0.0:
+                if not legacy:
+                    u = uniform(state)
+                if u >= math.exp(-dz / temp):
                     continue
-                if dz > 0.0:
-                    if not legacy:
-                        u = uniform(state)
-                    if u >= math.exp(-dz / temp):
-                        continue
-                x = wrap_coord(W[i, _X] + dx, lx)
-                y = wrap_coord(W[i, _X + 1] + dy, ly)
-                ex = min_image(x - W[i, _R], hx, lx)
-                ey = min_image(y - W[i, _R + 1], hy, ly)
-                ez = z - W[i, _R + 2]
-                e2 = ex * ex + ey * ey + ez * ez
-                if e2 > half2 and (
-                    W[i, _X] != W[i, _R]
-                    or W[i, _X + 1] != W[i, _R + 1]
-                    or W[i, _X + 2] != W[i, _R + 2]
-                ):
-                    nbl = _rereference_or_grow(
-                        i, W, rcl, mobile, is_mobile, nbl, d2buf, cells, rlist, bound
-                    )
-                    if nbl.shape[0] == 0:
-                        return -1, 0, 0, 0
-                    rerefs += 1
-                    ex = min_image(x - W[i, _R], hx, lx)
-                    ey = min_image(y - W[i, _R + 1], hy, ly)
-                    ez = z - W[i, _R + 2]
-                    e2 = ex * ex + ey * ey + ez * ez
-                hit = False
-                if e2 > half2:
-                    # a trial longer than skin / 2 (delta > skin / sqrt(3)): every sphere
-                    # within 1 of it has its reference within 1 + skin / 2
-                    hit = _overlaps_by_reference(i, x, y, z, W, rcl, rescan2, cells)
-                else:
-                    for b in range(1, nbl[i, 0] + 1):
-                        j = nbl[i, b]
-                        qx = min_image(x - W[j, _X], hx, lx)
-                        qy = min_image(y - W[j, _X + 1], hy, ly)
-                        qz = z - W[j, _X + 2]
-                        if qx * qx + qy * qy + qz * qz < 1.0:
-                            hit = True
-                            break
-                if hit:
-                    continue
-                W[i, _X] = x
-                W[i, _X + 1] = y
-                W[i, _X + 2] = z
+            x = wrap_coord(W[i, _X] + dx, lx)
+            y = wrap_coord(W[i, _X + 1] + dy, ly)
+            if _near_reference(i, x, y, z, W, lx, ly, half2) and _hits(i, x, y, z, W, nbl, lx, ly):
+                continue  # the common rejection, without the call below
+            res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin)
+            rerefs += rr
+            if res >= GROW_THEN_RETRY:
+                nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, d2buf, cells, 1.0 + skin, bound)
+                if nbl.shape[0] == 0:
+                    return -1, 0, 0, 0
+                if res == GROW_THEN_RETRY:
+                    res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin)
+                    rerefs += rr
+            if res == ACCEPTED or res == ACCEPTED_GROW:
                 acc += 1
-                if e2 > half2:
-                    # keep every sphere within skin / 2 of its reference
-                    nbl = _rereference_or_grow(
-                        i, W, rcl, mobile, is_mobile, nbl, d2buf, cells, rlist, bound
-                    )
-                    if nbl.shape[0] == 0:
-                        return -1, 0, 0, 0
-                    rerefs += 1
         done = sw + 1
         if window > 0 and done % window == 0:
-            zsum = 0.0
-            for a in range(nm):
-                zsum += W[mobile[a], _X + 2]
-            zm = zsum / max(nm, 1)
+            zm = mean_height(W, mobile)
             if z_ref - zm < tol:
                 break
             z_ref = zm

@@ -20,8 +20,9 @@ section 1).
 All randomness comes from ``numpy.random.SeedSequence(seed)``: one child seed per
 stage, so a cycle is reproducible bit for bit (the MC draws from an inline
 xoshiro256** stream seeded from its child, `sim.engine.streams`; the dilation and the
-drop and roll from numba's generator). Everything runs on one thread, so the streams do
-not depend on the thread count. The MC and
+drop and roll from numba's generator). Everything runs on one thread except the MC of
+packings with more than ``mc_block`` mobile spheres, whose tiles draw from streams of
+their own (`sim.engine.domains`): no result depends on the thread count. The MC and
 the drop and roll work on the spheres renumbered by cell (for memory locality at large
 N); the draws, the neighbour orders and the float operations are those of the original
 numbering, so the result does not depend on it.
@@ -97,16 +98,15 @@ class RestructureParams:
       falls by less than `mc_stop_tol` over `mc_stop_window` sweeps (0 disables).
     - `mc_block`: how the MC picks its trial spheres. With ``N_mobile <= mc_block`` (the
       default 8192 covers the paper's N = 2200), every trial picks a mobile sphere
-      uniformly at random. Larger packings are cut into blocks of `mc_block` spheres
-      (compact tiles of cell columns: neighbours in space), and each sweep visits the blocks in a
-      random order, giving each block as many trials as it has spheres, each one a
-      sphere of that block drawn uniformly. Every trial is still a single-sphere
-      Metropolis move, and each sphere gets one trial per sweep in expectation; the
-      order of the trials changes, and the blocks are cut from the positions at the
-      start of the stage (`sim.engine.compression`: why that is acceptable for a
-      compression protocol, and the chain comparison that checks it). A block's
-      working set (~2 MB at 8192) stays in cache: at N = 10^5 the MC stage takes
-      4.8-5.9 s instead of 7.2-8.9 s.
+      uniformly at random, on one thread. Larger packings run their trials on
+      checkerboard tiles of about `mc_block` spheres (`sim.engine.domains`): every trial
+      is still a single-sphere Metropolis move, restricted to its sphere's tile (the
+      tiling shifts at random every sweep, so the chain keeps the Boltzmann law and
+      crosses every boundary), and each sphere gets one trial per sweep in expectation;
+      the order of the trials changes and trials leaving their tile are lost
+      (`CycleInfo.mc_boundary_rejections`; 0.3 % of them at 10^5 spheres). The tiles of
+      one colour run on several threads (`restructure`'s ``threads``) with the same
+      result whatever their number. A tile's working set stays in cache.
     - `drop_step`: largest move of one sphere in one round of the drop and roll
       (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
       barely depend on it (ALGORITHMS.md section 5). Capped at
@@ -249,6 +249,8 @@ class CycleInfo:
       `n_turns`: engine counters (`sim.drop_and_roll`): overlap-guard bisections,
       degeneracy nudges, zero-length moves, stabilisations by the triangle rule that
       force balance would reject, triplets that failed the final check, turns taken.
+    - `mc_boundary_rejections`: MC trials rejected for leaving their tile (only with more
+      than `RestructureParams.mc_block` mobile spheres, `sim.engine.domains`).
     """
 
     n_unstable: int
@@ -265,6 +267,7 @@ class CycleInfo:
     n_triangle_only: int
     n_final_invalid: int
     n_turns: int
+    mc_boundary_rejections: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -395,6 +398,42 @@ def mc_order(
     return _cell_order(pos, gi, gf)
 
 
+def _check_threads(threads: Any, name: str) -> int:
+    """``threads`` as an int, or `ValueError` naming ``name`` unless it is an integer from
+    1 to ``numba.config.NUMBA_NUM_THREADS`` (the cores, unless ``NUMBA_NUM_THREADS`` says
+    otherwise)."""
+    import numba
+
+    top = int(numba.config.NUMBA_NUM_THREADS)
+    if (
+        isinstance(threads, bool)
+        or not isinstance(threads, (int, np.integer))
+        or not 1 <= threads <= top
+    ):
+        raise ValueError(f"{name} must be an integer from 1 to {top} (cores), got {threads!r}")
+    return int(threads)
+
+
+def mc_threads(threads: int | None = None) -> int:
+    """The threads the MC's tiles run on: ``threads`` if given (`_check_threads`), else
+    numba's thread count (``NUMBA_NUM_THREADS``, `set_mc_threads`; all cores by
+    default). Only packings of more than `RestructureParams.mc_block` mobile spheres
+    have tiles; the result never depends on the thread count."""
+    if threads is None:
+        import numba
+
+        return int(numba.get_num_threads())
+    return _check_threads(threads, "restructure: threads")
+
+
+def set_mc_threads(threads: int, name: str = "threads") -> None:
+    """Set numba's thread count, which `mc_threads` (and so `restructure`) takes by
+    default, to ``threads`` (`_check_threads`; ``name`` names it in the error)."""
+    import numba
+
+    numba.set_num_threads(_check_threads(threads, name))
+
+
 def _check_size(n: int, pos: np.ndarray, lx: float, ly: float, p: RestructureParams) -> None:
     """Refuse (`SystemSizeError`) a cycle whose cell lists would not fit in memory: the
     dilated column is ``1 + A`` times higher and the MC grid has cells of side ~1."""
@@ -412,6 +451,7 @@ def restructure(
     seed: Any,
     check: bool = False,
     return_info: bool = False,
+    threads: int | None = None,
 ) -> Packing | tuple[Packing, CycleInfo]:
     """One restructuring cycle of `packing` (see the module docstring).
 
@@ -419,7 +459,10 @@ def restructure(
     recorded during the drop and roll, ``stable = False`` and ``NO_SUPPORT`` for those
     not stabilised within ``params.max_rounds``), and with ``return_info=True`` also a
     `CycleInfo`. ``check=True`` runs `sim.check_packing` on the result and raises
-    `sim.engine.invariants.PackingInvariantError` on a violation.
+    `sim.engine.invariants.PackingInvariantError` on a violation. ``threads``: how many
+    threads run the MC's tiles when there are more than ``params.mc_block`` mobile
+    spheres (`sim.engine.domains`; default `mc_threads`); the result does not depend
+    on it.
     """
     if params is None:
         params = RestructureParams()
@@ -428,6 +471,7 @@ def restructure(
     if not isinstance(packing, Packing):
         raise TypeError(f"restructure: packing must be a Packing, got {type(packing)}")
     _require_unit(packing, "restructure")
+    n_threads = mc_threads(threads)
     s_dil, s_mc, s_drop = _seeds(seed, 3)
     pos = packing.wrapped_points()
     _check_size(packing.n, pos, packing.lx, packing.ly, params)
@@ -458,7 +502,7 @@ def restructure(
     t1 = time.perf_counter()
 
     # ---- 2. Monte Carlo compression
-    acc, tried, done = 0, 0, 0
+    acc, tried, done, boundary = 0, 0, 0, 0
     if params.mc_sweeps > 0 and mobile.size:
         zmc = float(pos[:, 2].max()) + 1.0
         skin = min(MC_SKIN, min(lx, ly) / 3.0 - 1.0 - 1e-6)
@@ -471,7 +515,7 @@ def restructure(
         inv = np.empty_like(perm)
         inv[perm] = np.arange(perm.size)
         pos_mc = pos[perm]
-        acc, tried, done, _builds = mc_compress(
+        acc, tried, done, _builds, boundary = mc_compress(
             pos_mc,
             inv[mobile],
             gi_mc,
@@ -484,6 +528,7 @@ def restructure(
             s_mc,
             skin,
             block=params.mc_block,
+            threads=n_threads,
         )
         pos[perm] = pos_mc
         if acc < 0:
@@ -567,5 +612,6 @@ def restructure(
         n_triangle_only=int(counters[dr.C_TRIANGLE_ONLY]),
         n_final_invalid=int(counters[dr.C_FINAL_INVALID]),
         n_turns=int(counters[dr.C_TURNS]),
+        mc_boundary_rejections=int(boundary),
     )
     return out, info

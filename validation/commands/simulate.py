@@ -162,6 +162,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sweep", help="sweep file (JSON or TOML) for an ensemble")
     parser.add_argument("--scheduler", help="Dask scheduler address (ensembles on a cluster)")
     parser.add_argument("--workers", type=int, help="local worker processes (ensembles)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        help="threads of the MC's tiles in this process when a packing has more than "
+        "mc_block mobile spheres (default: all cores; ensemble workers take cores / "
+        "workers each); no result depends on it",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -310,6 +317,10 @@ def _ensemble(args: argparse.Namespace, kw: dict[str, Any], out: Path) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.threads is not None:
+        from sim.engine.restructure import set_mc_threads
+
+        set_mc_threads(args.threads, "--threads")
     kw = _keywords(args, params_from_args(args))
     out = Path(args.out)
     lists = [v for v in (args.n, args.phi, args.amplitude, args.seed) if v is not None]

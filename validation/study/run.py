@@ -34,7 +34,6 @@ import dataclasses
 import datetime
 import json
 import math
-import multiprocessing
 import os
 import shutil
 import sys
@@ -610,12 +609,12 @@ def execute(
             return res
     if workers <= 1 or len(jobs) == 1:
         return [fn(j) for j in tqdm(jobs, disable=not progress, desc=desc)]
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
 
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["sim", "validation.study.run"])
+    from sim.chains.pool import process_pool
+
     res = [None] * len(jobs)
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as ex:
+    with process_pool(min(workers, len(jobs)), ("sim", "validation.study.run")) as ex:
         futs = {ex.submit(fn, j): i for i, j in enumerate(jobs)}
         for fut in tqdm(as_completed(futs), total=len(futs), disable=not progress, desc=desc):
             res[futs[fut]] = fut.result()

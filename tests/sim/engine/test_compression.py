@@ -79,24 +79,6 @@ def test_one_block_is_the_uniform_choice(dilated):
         assert o == out and np.array_equal(q, ref), block
 
 
-def test_blocks_keep_hard_spheres_and_are_reproducible(dilated):
-    """Blocks of 32 (9 blocks): no overlaps, as many trials, the same result for the same
-    seed and whatever the list skin (the lists never decide the outcome), another
-    result than the uniform choice (the trials come in another order)."""
-    pos, mobile = dilated
-    uni, out_u = _run_block(pos, mobile, None)
-    q, out = _run_block(pos, mobile, 32)
-    assert out[1] == out_u[1] == 40 * mobile.size and out[0] > 0
-    assert _min_distance(q) >= 1.0 - 1e-9 and q[:, 2].min() >= 0.5
-    q2, out2 = _run_block(pos, mobile, 32)
-    assert out2 == out and np.array_equal(q2, q)
-    q3, out3 = _run_block(pos, mobile, 32, skin=0.1)
-    assert out3[:3] == out[:3] and np.array_equal(q3, q)
-    assert not np.array_equal(q, uni)
-    with pytest.raises(ValueError, match="block"):
-        _run_block(pos, mobile, 0)
-
-
 def _floor_heights(block, seeds):
     """Heights above the floor of 20 spheres in a 30 x 30 d cell at T = 0.1 (dilute: a
     sphere has ~0.07 others within 1 d laterally), sampled after every 30 sweeps."""
@@ -119,15 +101,18 @@ def _floor_heights(block, seeds):
     return np.concatenate(z[20:])
 
 
-def test_blocks_sample_the_boltzmann_law():
-    """Blocks sample the Boltzmann law of gravity as the uniform choice does: heights of
-    nearly free spheres above the floor are exponential with mean T = 0.1. 380 samples
-    of 20 spheres (every 30 sweeps of moves of side 0.3, after 600 sweeps of burn-in):
-    the mean is within 4
-    standard errors (T / sqrt(7600): the lag-1 correlation of the samples is ~0.07 at
-    this spacing, 0.33 at 10 sweeps) of T,
-    with blocks of 3 (7 blocks) as with the uniform choice, and the two agree within
-    4 standard errors of their difference."""
+def test_tiles_sample_the_boltzmann_law():
+    """Checkerboard tiles (`sim.engine.domains`) sample the Boltzmann law of gravity as
+    the uniform choice does: heights of nearly free spheres above the floor are
+    exponential with mean T = 0.1. 380 samples of 20 spheres (every 30 sweeps of moves
+    of side 0.3, after 600 sweeps of burn-in): the mean is within 4 standard errors
+    (T / sqrt(7600): the lag-1 correlation of the samples is ~0.07 at this spacing, 0.33
+    at 10 sweeps) of T, with ``block = 3`` (4 x 4 tiles of 5-6 columns: the trials lost
+    at their boundaries do not bias the law) as with the uniform choice, and the two
+    agree within 4 standard errors of their difference."""
+    assert importlib.import_module("sim.engine.domains").tile_layout(
+        np.array([21, 21, 3]), 20, 3
+    ) == (4, 4)
     seeds = list(range(400))
     zu = _floor_heights(None, seeds)
     zb = _floor_heights(3, seeds)

@@ -85,8 +85,8 @@ def test_generator_is_validated():
         )
 
 
-def _chain(seed, cycles, burn, pr=None):
-    p = sim.deposit(1000, lx=6.7, ly=6.7, seed=11)
+def _chain(seed, cycles, burn, pr=None, n=1000, side=6.7):
+    p = sim.deposit(n, lx=side, ly=side, seed=11)
     pr = sim.RestructureParams() if pr is None else pr
     obs = []
     for c in range(burn + cycles):
@@ -136,14 +136,19 @@ def test_new_stream_gives_the_same_steady_state(monkeypatch):
 
 
 @pytest.mark.slow
-def test_mc_blocks_give_the_same_steady_state():
-    """Trial spheres drawn block by block (`RestructureParams.mc_block`; here 125 spheres
-    per block, 8 blocks of compact tiles, as a 10^5-sphere packing has 13 of 8192) against
-    the uniform choice: two N = 1000 chains with independent seeds, compared as in
+def test_mc_tiles_give_the_same_steady_state():
+    """Trials on checkerboard tiles (`sim.engine.domains`, as for more than
+    `RestructureParams.mc_block` mobile spheres; here N = 2000 in an 11.5 x 11.5 d cell
+    with mc_block = 500: 2 x 2 tiles of 4 columns, each sweep with a random shift and
+    colour order, ~1 % of the trials lost at the boundaries) against the uniform choice:
+    two chains with independent seeds, compared as in
     `test_new_stream_gives_the_same_steady_state` (20 cycles of burn-in, 160 cycles in 16
     blocks, two-sample z on Z, bulk Phi and the fraction in mutual pairs, |z| < 2.94 each
     for 1 % family-wise)."""
     burn, cycles, nblocks = 20, 160, 16
-    blocked = _chain(3, cycles, burn, sim.RestructureParams(mc_block=125))
-    uniform = _chain(4, cycles, burn)
-    _assert_same_steady_state(blocked, uniform, cycles, nblocks, ("blocks", "uniform"))
+    dom = importlib.import_module("sim.engine.domains")
+    assert dom.tile_layout(np.array([8, 8, 20]), 1900, 500) == (2, 2)
+    kw = dict(n=2000, side=11.5)
+    tiled = _chain(3, cycles, burn, sim.RestructureParams(mc_block=500), **kw)
+    uniform = _chain(4, cycles, burn, **kw)
+    _assert_same_steady_state(tiled, uniform, cycles, nblocks, ("tiles", "uniform"))

@@ -1,0 +1,417 @@
+"""Checkerboard domains of the Monte Carlo compression, for packings of more than
+`sim.RestructureParams.mc_block` mobile spheres: the trial moves of one sweep run tile
+by tile, and the tiles of one colour on as many threads as there are (ALGORITHMS.md
+section 1; `sim.engine.compression` for the trial itself and its neighbour lists).
+
+**Tiles.** The columns of the MC's cell grid (side ``>= 1 + skin``) are cut into
+``tx x ty`` tiles of whole columns, ``tx`` and ``ty`` each 1 (no boundary in that
+direction) or even, every tile at least `MIN_TILE_CELLS` cells wide, and as close as
+that allows to tiles of ``mc_block`` spheres (`tile_layout`). A tile's colour is the
+parity of its two indices, so two tiles of one colour are separated by at least one
+tile of another colour.
+
+**A sweep.** A random shift of the tiling by whole cells (``0 <= sx < nx``, ``0 <= sy <
+ny``) and a random order of the colours are drawn from the stage's master stream. Each
+mobile sphere belongs to the tile holding its centre at the start of the sweep; a tile
+of ``n_T`` spheres gets ``n_T`` trials, each a sphere of that tile drawn uniformly, its
+displacement, and (only for a rise) the Metropolis uniform, from the tile's own
+xoshiro256** stream. A trial that would take the sphere out of its tile is rejected
+(counted: `mc_compress` returns them), so no sphere changes tile during a sweep.
+
+**Why the chain is valid.** For a given tiling, a sweep applies to each tile, ``n_T``
+times, a single-sphere Metropolis kernel with a symmetric proposal restricted to that
+tile's spheres and to the tile itself; membership is invariant under it, so each
+application preserves the Boltzmann law of gravity among hard spheres, and so does
+their product over tiles and colours. The tiling is drawn independently of the state,
+and its random shift lets every cell face be crossed (ergodicity). What differs from a
+uniform choice among all spheres: the order of the trials, and the trials lost at tile
+boundaries (about ``2 E|dx| / L`` of them, ``E|dx| = delta / 4``: 0.3 % for tiles of
+17.5 d at ``delta = 0.1``).
+
+**Threads.** The tiles of one colour never touch the same data: a trial of a sphere in
+tile T reads positions within ``1 + 2 skin`` of T, the cell lists within one cell of T
+and writes neighbour lists of spheres whose references lie within ``1 + 1.5 skin`` of
+T, and the nearest other tile of its colour is at least `MIN_TILE_CELLS` cells (``>= 4
+(1 + skin)``) away. Each tile draws from its own stream, so the result, bit for bit,
+does not depend on how many threads run the tiles or in which order they finish. The
+lists are allocated at their geometric bound (`sim.engine.compression.list_capacity`),
+so that no thread has to grow them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .cells import wrap_coord
+from .compression import (
+    _X,
+    ACCEPTED,
+    REJECTED,
+    _hits,
+    _near_reference,
+    _try_move,
+    mean_height,
+    work_arrays,
+)
+from .streams import below, stream_state, uniform
+
+#: Narrowest tile (in MC cells of side >= 1 + skin): two tiles of one colour are then
+#: at least this far apart, more than the reach of a trial's reads and writes (module
+#: docstring: under 2 cells).
+MIN_TILE_CELLS = 4
+
+
+def tiles_per_side(ncells: int, want: float) -> int:
+    """Tiles along one side of ``ncells`` cell columns: 1, or an even number of tiles at
+    least `MIN_TILE_CELLS` wide, nearest to tiles ``want`` columns wide."""
+    t = max(1, int(round(ncells / max(want, 1.0))))
+    if t == 1:
+        return 1
+    if t % 2:
+        t += 1
+    while t > 1 and ncells // t < MIN_TILE_CELLS:
+        t -= 2
+    return max(t, 1)
+
+
+def tile_layout(gi: np.ndarray, n_mobile: int, block: int) -> tuple[int, int]:
+    """``(tx, ty)``: the tiles of `tiles_per_side` for tiles of about ``block`` mobile
+    spheres on the grid ``gi``."""
+    nx, ny = int(gi[0]), int(gi[1])
+    per_column = max(n_mobile / (nx * ny), 1e-12)
+    want = math.sqrt(block / per_column)
+    return tiles_per_side(nx, want), tiles_per_side(ny, want)
+
+
+@njit(cache=True)
+def _column_tiles(n, t):
+    """Tile index of each of ``n`` columns (shifted coordinates) for ``t`` tiles."""
+    out = np.empty(n, dtype=np.int64)
+    for c in range(n):
+        out[c] = c * t // n
+    return out
+
+
+@njit(cache=True, inline="always")
+def _tile_of(x, y, wx, wy, colx, coly, ty):
+    """The tile label of the (wrapped) point ``(x, y)``: ``colx``, ``coly`` give the tile
+    index of each cell column under the sweep's shift (`_shifted_columns`), ``wx``, ``wy``
+    the cell sides (columns as `sim.engine.cells.cell_index` counts them)."""
+    return colx[int(x / wx)] * ty + coly[int(y / wy)]
+
+
+@njit(cache=True)
+def _shifted_columns(out, tmap, shift):
+    """``out[c]``: the tile index of column c under the shift (``out`` has one more
+    entry, for ``x / w`` rounding up to the column count, which `cell_index` clips)."""
+    n = tmap.shape[0]
+    for c in range(n):
+        out[c] = tmap[(c - shift + n) % n]
+    out[n] = out[n - 1]
+
+
+@njit(cache=True)
+def _assign(W, mobile, lx, ly, wx, wy, colx, coly, ty, start, members, label):
+    """Bucket the mobile spheres (in the order of ``mobile``) by tile: tile T holds
+    ``members[start[T]:start[T + 1]]``."""
+    nt = start.shape[0] - 1
+    start[:] = 0
+    for a in range(mobile.shape[0]):
+        i = mobile[a]
+        x = wrap_coord(W[i, _X], lx)
+        y = wrap_coord(W[i, _X + 1], ly)
+        t = _tile_of(x, y, wx, wy, colx, coly, ty)
+        label[a] = t
+        start[t + 1] += 1
+    for t in range(nt):
+        start[t + 1] += start[t]
+    fill = start[:nt].copy()
+    for a in range(mobile.shape[0]):
+        t = label[a]
+        members[fill[t]] = mobile[a]
+        fill[t] += 1
+
+
+#: Distance (in d) from a tile's edges beyond which a point is taken to be inside without
+#: asking `_tile_of`: far above the round-off of ``x / wx``, far below any move.
+_EDGE = 1e-9
+
+
+@njit(cache=True)
+def _extent(cols, a, w):
+    """Start (wrapped) and width of tile index ``a`` along one side, from the tile index
+    of each column under the shift (``cols``, `_shifted_columns`)."""
+    n = cols.shape[0] - 1
+    first = 0
+    count = 0
+    for c in range(n):
+        if cols[c] == a:
+            count += 1
+            if cols[(c - 1 + n) % n] != a:  # the columns of a tile are contiguous (mod n)
+                first = c
+    return first * w, count * w
+
+
+@njit(cache=True)
+def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cells, s, tally):
+    """The ``n_T`` trials of tile T (module docstring) from its stream ``s``; adds
+    accepted, tried, re-references and trials rejected at the tile boundary to
+    ``tally[T]``. Returns False if a list outgrew its bound."""
+    colx, coly, ty, delta, temp, skin = geo
+    lx = rcl.gf[0]
+    ly = rcl.gf[1]
+    wx = rcl.gf[3]
+    wy = rcl.gf[4]
+    half2 = 0.25 * skin * skin
+    # the tile's extent: a point more than _EDGE inside it is in it (no rounding of
+    # x / wx can move it across a column face), a point nearer its edges asks _tile_of
+    x0, xw = _extent(colx, T // ty, wx)
+    y0, yw = _extent(coly, T % ty, wy)
+    lo = start[T]
+    size = start[T + 1] - lo
+    acc = 0
+    rerefs = 0
+    boundary = 0
+    ok = True
+    for _t in range(size):
+        i = members[lo + below(s, size)]
+        dx = delta * (uniform(s) - 0.5)
+        dy = delta * (uniform(s) - 0.5)
+        dz = delta * (uniform(s) - 0.5)
+        z = W[i, _X + 2] + dz
+        if z < 0.5:
+            continue
+        if dz > 0.0 and uniform(s) >= math.exp(-dz / temp):
+            continue
+        x = wrap_coord(W[i, _X] + dx, lx)
+        y = wrap_coord(W[i, _X + 1] + dy, ly)
+        u = x - x0
+        if u < 0.0:
+            u += lx
+        v = y - y0
+        if v < 0.0:
+            v += ly
+        if not (_EDGE < u < xw - _EDGE and _EDGE < v < yw - _EDGE) and (
+            _tile_of(x, y, wx, wy, colx, coly, ty) != T
+        ):
+            boundary += 1
+            continue
+        if _near_reference(i, x, y, z, W, lx, ly, half2) and _hits(i, x, y, z, W, nbl, lx, ly):
+            continue  # the common rejection, without the call below
+        res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin)
+        rerefs += rr
+        if res == ACCEPTED:
+            acc += 1
+        elif res != REJECTED:  # a list at its geometric bound is full: overlapping spheres
+            ok = False
+            break
+    tally[T, 0] += acc
+    tally[T, 1] += size
+    tally[T, 2] += rerefs
+    tally[T, 3] += boundary
+    return ok
+
+
+@njit(cache=True, parallel=True)
+def _colour_parallel(
+    tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2, cells, states, tally
+):
+    """The tiles of one colour, on numba's threads (they share no data)."""
+    ok = np.ones(tiles.shape[0], dtype=np.bool_)
+    for k in prange(tiles.shape[0]):
+        T = tiles[k]
+        ok[k] = _run_tile(
+            T,
+            geo,
+            start,
+            members,
+            W,
+            rcl,
+            mobile,
+            is_mobile,
+            nbl,
+            d2[k],
+            cells[k],
+            states[T],
+            tally,
+        )
+    return ok.all()
+
+
+@njit(cache=True)
+def _colour_serial(
+    tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2, cells, states, tally
+):
+    """The tiles of one colour, one after the other (the same result as in parallel)."""
+    for k in range(tiles.shape[0]):
+        T = tiles[k]
+        if not _run_tile(
+            T,
+            geo,
+            start,
+            members,
+            W,
+            rcl,
+            mobile,
+            is_mobile,
+            nbl,
+            d2[0],
+            cells[0],
+            states[T],
+            tally,
+        ):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _colours(tx, ty):
+    """The tile labels of each colour (rows), for ``tx x ty`` tiles."""
+    px = 2 if tx > 1 else 1
+    py = 2 if ty > 1 else 1
+    per = (tx // px) * (ty // py)
+    out = np.empty((px * py, per), dtype=np.int64)
+    fill = np.zeros(px * py, dtype=np.int64)
+    for a in range(tx):
+        for b in range(ty):
+            c = (a % px) * py + b % py
+            out[c, fill[c]] = a * ty + b
+            fill[c] += 1
+    return out
+
+
+@njit(cache=True)
+def _tiled_kernel(
+    pos, mobile, gi, gf, delta, temp, sweeps, window, tol, master, states, skin, tx, ty, parallel
+):
+    n = pos.shape[0]
+    nm = mobile.shape[0]
+    nx = gi[0]
+    ny = gi[1]
+    bound = int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
+    W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, bound)
+    if nbl.shape[0] == 0:
+        return -1, 0, 0, 0, 0
+    colours = _colours(tx, ty)
+    ncol = colours.shape[0]
+    per = colours.shape[1]
+    d2 = np.empty((per, bound + 1))
+    cells = np.empty((per, 27), dtype=np.int64)
+    txmap = _column_tiles(nx, tx)
+    tymap = _column_tiles(ny, ty)
+    colx = np.empty(nx + 1, dtype=np.int64)
+    coly = np.empty(ny + 1, dtype=np.int64)
+    nt = tx * ty
+    start = np.zeros(nt + 1, dtype=np.int64)
+    members = np.empty(nm, dtype=np.int64)
+    label = np.empty(nm, dtype=np.int64)
+    tally = np.zeros((nt, 4), dtype=np.int64)
+    order = np.arange(ncol)
+    done = 0
+    z_ref = mean_height(W, mobile)
+    for sw in range(sweeps):
+        sx = below(master, nx) if tx > 1 else 0
+        sy = below(master, ny) if ty > 1 else 0
+        for k in range(ncol - 1, 0, -1):  # a random order of the colours (Fisher-Yates)
+            r = below(master, k + 1)
+            tmp = order[k]
+            order[k] = order[r]
+            order[r] = tmp
+        _shifted_columns(colx, txmap, sx)
+        _shifted_columns(coly, tymap, sy)
+        _assign(W, mobile, gf[0], gf[1], gf[3], gf[4], colx, coly, ty, start, members, label)
+        geo = (colx, coly, ty, delta, temp, skin)
+        for c in range(ncol):
+            tiles = colours[order[c]]
+            if parallel:
+                ok = _colour_parallel(
+                    tiles,
+                    geo,
+                    start,
+                    members,
+                    W,
+                    rcl,
+                    mobile,
+                    is_mobile,
+                    nbl,
+                    d2,
+                    cells,
+                    states,
+                    tally,
+                )
+            else:
+                ok = _colour_serial(
+                    tiles,
+                    geo,
+                    start,
+                    members,
+                    W,
+                    rcl,
+                    mobile,
+                    is_mobile,
+                    nbl,
+                    d2,
+                    cells,
+                    states,
+                    tally,
+                )
+            if not ok:
+                return -1, 0, 0, 0, 0
+        done = sw + 1
+        if window > 0 and done % window == 0:
+            zm = mean_height(W, mobile)
+            if z_ref - zm < tol:
+                break
+            z_ref = zm
+    for k in range(n):
+        for d in range(3):
+            pos[k, d] = W[k, _X + d]
+    t = tally.sum(axis=0)
+    return t[0], t[1], done, t[2], t[3]
+
+
+def mc_compress_tiled(
+    pos: np.ndarray,
+    mobile: np.ndarray,
+    gi: np.ndarray,
+    gf: np.ndarray,
+    delta: float,
+    temp: float,
+    sweeps: int,
+    window: int,
+    tol: float,
+    seed: int,
+    skin: float,
+    block: int,
+    threads: int,
+) -> tuple[int, int, int, int, int]:
+    """The compression on checkerboard tiles of about ``block`` mobile spheres (module
+    docstring), the tiles of a colour on ``threads`` threads (the result does not depend
+    on it). Returns ``(accepted, tried, sweeps_done, rereferences, boundary)``, the last
+    the trials rejected for leaving their tile; ``accepted = -1`` if a list outgrew its
+    bound (only possible with overlapping spheres)."""
+    import numba
+
+    tx, ty = tile_layout(gi, int(mobile.shape[0]), block)
+    if tx * ty == 1:  # one tile: the uniform choice among all mobile spheres
+        from .compression import mc_compress
+
+        args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin)
+        return mc_compress(*args, generator="xoshiro256**")
+    root = np.random.SeedSequence(seed)
+    master = stream_state(root.spawn(1)[0])
+    states = np.stack([stream_state(c) for c in root.spawn(tx * ty)])
+    per_colour = (tx // (2 if tx > 1 else 1)) * (ty // (2 if ty > 1 else 1))
+    parallel = threads > 1 and per_colour >= 2
+    args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, master, states, skin, tx, ty)
+    if not parallel:
+        return _tiled_kernel(*args, False)
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        return _tiled_kernel(*args, True)
+    finally:
+        numba.set_num_threads(before)

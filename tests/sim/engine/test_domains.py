@@ -1,0 +1,176 @@
+"""Checkerboard domains of the MC compression (sim.engine.domains): the tiling, the
+independence of the result from the thread count, hard spheres kept, and the trials
+lost at tile boundaries."""
+
+import importlib
+import itertools
+
+import numpy as np
+import pytest
+
+from sim.engine.cells import make_grid
+
+comp = importlib.import_module("sim.engine.compression")
+dom = importlib.import_module("sim.engine.domains")
+
+SIDE = 31.2
+
+
+@pytest.fixture(scope="module")
+def gas():
+    """4608 spheres on a simple cubic lattice of spacing 1.3 d (24 x 24 x 8) in a 31.2 d
+    cell, each displaced by up to 0.05 d per axis (so no two are closer than 1.13 d),
+    falling under gravity at T = 0.02 during the MC: many accepted moves, list and cell
+    changes, on a 22 x 22 column grid cut into 4 x 4 tiles by ``block = 300``."""
+    rng = np.random.default_rng(5)
+    g = np.arange(24) * 1.3 + 0.65
+    lat = np.array(list(itertools.product(g, g, 0.65 + np.arange(8) * 1.3)))
+    pos = lat + rng.uniform(-0.05, 0.05, lat.shape)
+    mobile = np.arange(len(pos), dtype=np.int64)
+    skin = 0.4
+    gi, gf = make_grid(SIDE, SIDE, 0.0, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
+    return pos, mobile, gi, gf, skin
+
+
+def _run(gas, threads, block=300, sweeps=20, seed=9, delta=0.1):
+    pos, mobile, gi, gf, skin = gas
+    q = pos.copy()
+    out = comp.mc_compress(
+        q, mobile, gi, gf, delta, 0.02, sweeps, 0, 0.0, seed, skin, block=block, threads=threads
+    )
+    return q, out
+
+
+def _min_distance(q, side):
+    from scipy.spatial import cKDTree
+
+    t = cKDTree(
+        np.column_stack([q[:, 0] % side, q[:, 1] % side, q[:, 2]]), boxsize=[side, side, 1e9]
+    )
+    d, _ = t.query(q, k=2)
+    return d[:, 1].min()
+
+
+@pytest.mark.parametrize("ncells", range(1, 60))
+def test_tiles_per_side(ncells):
+    """One tile, or an even number of tiles at least MIN_TILE_CELLS wide, whatever the
+    requested width; the nearest such count to the request."""
+    for want in (1.0, 3.0, 4.0, 7.5, 13.0, 100.0):
+        t = dom.tiles_per_side(ncells, want)
+        assert t == 1 or (t % 2 == 0 and ncells // t >= dom.MIN_TILE_CELLS), (ncells, want, t)
+    assert dom.tiles_per_side(ncells, 10 * ncells) == 1
+
+
+def test_colours_separate_tiles():
+    """Two tiles of one colour are at least one tile apart in x or in y (periodically),
+    so that their trials never touch the same spheres; every tile has one colour."""
+    for tx, ty in ((4, 4), (6, 2), (2, 8), (1, 4), (4, 1), (2, 2)):
+        colours = dom._colours(tx, ty)
+        assert sorted(colours.ravel()) == list(range(tx * ty))
+        for row in colours:
+            for a, b in itertools.combinations(row, 2):
+                ax, ay, bx, by = a // ty, a % ty, b // ty, b % ty
+                dx = min((ax - bx) % tx, (bx - ax) % tx)
+                dy = min((ay - by) % ty, (by - ay) % ty)
+                assert dx >= 2 or dy >= 2, (tx, ty, a, b)
+
+
+def test_result_does_not_depend_on_the_thread_count(gas):
+    """One thread and two give the same moves, bit for bit, as does a second run with
+    the same seed; another seed gives another result; no overlaps, no centre under the
+    floor; every trial of every sweep counted (one per mobile sphere)."""
+    pos, mobile, gi, gf, _ = gas
+    assert dom.tile_layout(gi, mobile.size, 300) == (4, 4)
+    q1, o1 = _run(gas, 1)
+    q2, o2 = _run(gas, 2)
+    q3, o3 = _run(gas, 2)
+    assert o1 == o2 == o3 and np.array_equal(q1, q2) and np.array_equal(q1, q3)
+    acc, tried, done, rerefs, boundary = o1
+    assert tried == 20 * mobile.size and done == 20 and acc > 0.3 * tried and rerefs > 0
+    assert 0 < boundary < 0.02 * tried
+    assert _min_distance(q1, SIDE) >= 1.0 - 1e-12 and q1[:, 2].min() >= 0.5
+    q4, o4 = _run(gas, 1, seed=10)
+    assert not np.array_equal(q4, q1)
+
+
+def test_the_lists_never_decide(gas):
+    """Other list skins (other references, lists and re-references) give the same moves:
+    the lists decide which pairs are tested, never the outcome."""
+    pos, mobile, gi, gf, _ = gas
+    q1, o1 = _run(gas, 1)
+    for skin in (0.1, 0.25):
+        q = pos.copy()
+        o = comp.mc_compress(
+            q, mobile, gi, gf, 0.1, 0.02, 20, 0, 0.0, 9, skin, block=300, threads=2
+        )
+        assert o[:3] == o1[:3] and o[4] == o1[4] and np.array_equal(q, q1), skin
+
+
+def test_boundary_losses_follow_the_tile_widths():
+    """500 spheres at random in a 31.2 x 31.2 d cell, 10-60 d above the floor (dilute:
+    fraction 0.013), T = 1000 (a rise is rejected with probability ~delta / 8T = 1e-4),
+    moves of side delta = 1 (so positions within a column are soon uniform): a trial
+    leaves a tile of widths Lx, Ly with probability ``1 - (1 - q / Lx)(1 - q / Ly)``,
+    ``q = E|dx| = delta / 4``. Tiles of 6, 5, 6, 5 columns of 31.2 / 22 d in each
+    direction, a sphere in each with probability proportional to its area. Ten runs of
+    100 sweeps (~3150 expected each; their spread, ~2 binomial standard errors, also
+    holds the fluctuations of where the spheres sit): the mean count is within 4
+    standard errors (spread / sqrt(10)) of the expectation."""
+    rng = np.random.default_rng(2)
+    n, side = 500, SIDE
+    z = 10 + 50 * np.arange(n) / n
+    pos = np.column_stack([rng.uniform(0, side, n), rng.uniform(0, side, n), z])
+    mobile = np.arange(n, dtype=np.int64)
+    gi, gf = make_grid(side, side, 0.0, 61.0, 1.4 + 1e-9)
+    assert dom.tile_layout(gi, n, 20) == (4, 4)
+    runs = [
+        comp.mc_compress(pos.copy(), mobile, gi, gf, 1.0, 1000.0, 100, 0, 0.0, s, 0.4, block=20)
+        for s in range(10)
+    ]
+    tried = runs[0][1]
+    assert all(o[1] == tried == 100 * n for o in runs)
+    counts = np.array([o[4] for o in runs], dtype=float)
+    cols = np.bincount(dom._column_tiles(int(gi[0]), 4))
+    assert list(cols) == [6, 5, 6, 5]
+    widths = cols * gf[3]
+    q = 1.0 / 4.0
+    lx, ly = np.meshgrid(widths, widths)
+    p = np.sum(lx * ly / side**2 * (1 - (1 - q / lx) * (1 - q / ly)))
+    expected = tried * p
+    se = counts.std(ddof=1) / np.sqrt(counts.size)
+    assert abs(counts.mean() - expected) < 4 * se, (counts, expected, se)
+
+
+def test_one_tile_is_the_uniform_choice(gas):
+    """A block too large for two tiles per side gives the uniform choice among all
+    spheres, bit for bit (and no boundary)."""
+    pos, mobile, gi, gf, skin = gas
+    q_uni, o_uni = _run(gas, 1, block=None)
+    q, o = _run(gas, 2, block=mobile.size - 1)
+    assert dom.tile_layout(gi, mobile.size, mobile.size - 1) == (1, 1)
+    assert o == o_uni and o[4] == 0 and np.array_equal(q, q_uni)
+
+
+def test_tiles_refuse_the_legacy_stream_and_bad_threads(gas):
+    pos, mobile, gi, gf, skin = gas
+    with pytest.raises(ValueError, match="xoshiro"):
+        comp.mc_compress(
+            pos.copy(),
+            mobile,
+            gi,
+            gf,
+            0.1,
+            0.02,
+            1,
+            0,
+            0.0,
+            1,
+            skin,
+            generator="mt19937",
+            block=300,
+        )
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="threads"):
+            comp.mc_compress(
+                pos.copy(), mobile, gi, gf, 0.1, 0.02, 1, 0, 0.0, 1, skin, block=300, threads=bad
+            )
