@@ -49,6 +49,9 @@ cache line per sphere involved (this matters for N ~ 10^5, whose arrays outgrow 
 caches); the arithmetic is that of plain position arrays.
 """
 
+# The per-trial kernels allocate nothing and are compiled with _nrt=False: no reference
+# counting of their array arguments at every call (atomic increments and decrements that
+# cost more than the trial's arithmetic); the same arithmetic.
 # numba kernels draw from numba's own generator (legacy np.random API inside @njit), seeded
 # explicitly from a numpy SeedSequence per stage:
 # ruff: noqa: NPY002
@@ -90,7 +93,7 @@ def list_capacity(skin: float) -> int:
     return int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _drop_from_list(k, i, nbl):
     """Remove ``i`` from ``k``'s list (``nbl[k, 0]`` entries from column 1; swap with
     the last entry)."""
@@ -102,7 +105,7 @@ def _drop_from_list(k, i, nbl):
             return
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _list_of(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist, symmetric):
     """Rebuild sphere i's list (nearest first) from the references: every j with
     ``|ref_i - ref_j| < rlist``; with ``symmetric``, also append i to the lists of its
@@ -158,7 +161,7 @@ def _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
     """Move sphere i's reference to its position and restore the list invariant."""
     for b in range(1, nbl[i, 0] + 1):
@@ -246,7 +249,7 @@ def mc_compress(
     return (*_mc_kernel(*args, skin, list_start), 0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _hits(i, x, y, z, W, nbl, lx, ly):
     """Whether a sphere of i's list overlaps the point (its positions within ``skin / 2``
     of its reference: exact for a point within ``skin / 2`` of ``ref_i``)."""
@@ -262,7 +265,7 @@ def _hits(i, x, y, z, W, nbl, lx, ly):
     return False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _near_reference(i, x, y, z, W, lx, ly, half2):
     """Whether the point lies within ``skin / 2`` (``half2 = skin^2 / 4``) of ``ref_i``."""
     ex = min_image(x - W[i, _R], 0.5 * lx, lx)
@@ -278,7 +281,7 @@ GROW_THEN_RETRY = 2
 ACCEPTED_GROW = 3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin):
     """The geometric part of a trial of sphere i to the (wrapped) point ``(x, y, z)``,
     whose floor and Metropolis tests passed: re-reference i first if the trial lies
@@ -462,7 +465,7 @@ def _mc_kernel(
     return acc, tried, done, rerefs
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _overlaps_by_reference(i, x, y, z, W, rcl, rescan2, cells):
     """Whether a sphere j != i at its current position overlaps the point, scanning the
     spheres whose references lie within ``sqrt(rescan2)`` of it."""

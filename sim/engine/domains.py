@@ -41,6 +41,7 @@ so that no thread has to grow them.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from numba import njit, prange
@@ -57,6 +58,14 @@ from .compression import (
     work_arrays,
 )
 from .streams import below, stream_state, uniform
+
+# numba's OpenMP layer (GNU libgomp) keeps idle threads spinning by default. On cores
+# shared with other processes (other chains, other tenants) a spinning thread takes the
+# core of the thread that still works on a tile, and every colour waits for its slowest
+# tile: measured 4 x slower than one thread with one core busy elsewhere. Idle threads
+# sleep instead (unless OMP_WAIT_POLICY is set already; read when libgomp loads, at the
+# first parallel run).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 #: Narrowest tile (in MC cells of side >= 1 + skin): two tiles of one colour are then
 #: at least this far apart, more than the reach of a trial's reads and writes (module
@@ -95,7 +104,7 @@ def _column_tiles(n, t):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _tile_of(x, y, wx, wy, colx, coly, ty):
     """The tile label of the (wrapped) point ``(x, y)``: ``colx``, ``coly`` give the tile
     index of each cell column under the sweep's shift (`_shifted_columns`), ``wx``, ``wy``
@@ -140,7 +149,7 @@ def _assign(W, mobile, lx, ly, wx, wy, colx, coly, ty, start, members, label):
 _EDGE = 1e-9
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _extent(cols, a, w):
     """Start (wrapped) and width of tile index ``a`` along one side, from the tile index
     of each column under the shift (``cols``, `_shifted_columns`)."""
@@ -155,7 +164,7 @@ def _extent(cols, a, w):
     return first * w, count * w
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cells, s, tally):
     """The ``n_T`` trials of tile T (module docstring) from its stream ``s``; adds
     accepted, tried, re-references and trials rejected at the tile boundary to

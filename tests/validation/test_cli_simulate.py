@@ -95,6 +95,8 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
         (["--n", "250", "--amplitude", "0.3", "--every", "0"], "every"),
         (["--n", "250", "--amplitude", "0.3", "--param", "colour=3"], "colour"),
         (["--n", "250", "--amplitude", "0.3", "--param", "mc_sweeps=-2"], "mc_sweeps"),
+        (["--n", "250", "--amplitude", "0.3", "--threads", "0"], "--threads"),
+        (["--n", "250", "--amplitude", "0.3", "--threads", "100000"], "--threads"),
     ],
 )
 def test_bad_input_is_refused_naming_the_parameter(tmp_path, capsys, args, word):
