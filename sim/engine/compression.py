@@ -274,6 +274,14 @@ def _near_reference(i, x, y, z, W, lx, ly, half2):
     return ex * ex + ey * ey + ez * ez <= half2
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def _place(i, x, y, z, W):
+    """Move sphere i to the point (an accepted trial)."""
+    W[i, _X] = x
+    W[i, _X + 1] = y
+    W[i, _X + 2] = z
+
+
 #: Outcomes of `_try_move`.
 REJECTED = 0
 ACCEPTED = 1
@@ -286,7 +294,9 @@ def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin):
     """The geometric part of a trial of sphere i to the (wrapped) point ``(x, y, z)``,
     whose floor and Metropolis tests passed: re-reference i first if the trial lies
     farther than ``skin / 2`` from its reference (module docstring), test the overlaps,
-    move on success (re-referencing again if the move is longer than ``skin / 2``).
+    move on success (re-referencing again if the move is longer than ``skin / 2``). The
+    kernels call it only for a point farther than ``skin / 2`` from ``ref_i``; nearer,
+    `_hits` decides and `_place` moves.
     Returns the outcome and the re-references made. When a list fills up during a
     re-reference the outcome says so: ``GROW_THEN_RETRY`` (grow the lists, rebuild them
     from the references and call again with the same point: the trial goes on where it
@@ -319,9 +329,7 @@ def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin):
             return REJECTED, rerefs
     elif _hits(i, x, y, z, W, nbl, lx, ly):
         return REJECTED, rerefs
-    W[i, _X] = x
-    W[i, _X + 1] = y
-    W[i, _X + 2] = z
+    _place(i, x, y, z, W)
     if e2 > half2:
         # keep every sphere within skin / 2 of its reference
         rerefs += 1
@@ -440,8 +448,12 @@ def _mc_kernel(
                     continue
             x = wrap_coord(W[i, _X] + dx, lx)
             y = wrap_coord(W[i, _X + 1] + dy, ly)
-            if _near_reference(i, x, y, z, W, lx, ly, half2) and _hits(i, x, y, z, W, nbl, lx, ly):
-                continue  # the common rejection, without the call below
+            if _near_reference(i, x, y, z, W, lx, ly, half2):
+                # the common case: the list decides, and no re-reference is due
+                if not _hits(i, x, y, z, W, nbl, lx, ly):
+                    _place(i, x, y, z, W)
+                    acc += 1
+                continue
             res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin)
             rerefs += rr
             if res >= GROW_THEN_RETRY:

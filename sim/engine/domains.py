@@ -53,6 +53,7 @@ from .compression import (
     REJECTED,
     _hits,
     _near_reference,
+    _place,
     _try_move,
     mean_height,
     work_arrays,
@@ -208,8 +209,12 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cel
         ):
             boundary += 1
             continue
-        if _near_reference(i, x, y, z, W, lx, ly, half2) and _hits(i, x, y, z, W, nbl, lx, ly):
-            continue  # the common rejection, without the call below
+        if _near_reference(i, x, y, z, W, lx, ly, half2):
+            # the common case: the list decides, and no re-reference is due
+            if not _hits(i, x, y, z, W, nbl, lx, ly):
+                _place(i, x, y, z, W)
+                acc += 1
+            continue
         res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin)
         rerefs += rr
         if res == ACCEPTED:
