@@ -374,25 +374,24 @@ def _cell_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray) -> np.ndarray:
 
 
 def _tiled_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, per_tile: int) -> np.ndarray:
-    """Permutation sorting the spheres by square tiles of cell columns holding about
-    ``per_tile`` spheres each, then by cell within a tile: consecutive spheres are
-    neighbours in space in x and y alike (cell order alone makes strips one column
-    wide), so that a block of the MC's trial spheres is a compact region."""
-    nx, ny, nz = (int(v) for v in gi)
-    per_column = max(len(pos) / (nx * ny), 1.0)
-    side = max(1, int(round(math.sqrt(per_tile / per_column))))
+    """Permutation sorting the spheres by the MC's tiles of about ``per_tile`` spheres
+    (`sim.engine.domains.tile_layout`, unshifted), then by cell within a tile: a tile's
+    spheres are close in memory (cell order alone makes strips one column wide)."""
+    from .domains import _column_tiles, tile_layout
+
+    tx, ty = tile_layout(gi, len(pos), per_tile)
     ix, iy, iz = _cell_coords(pos, gi, gf)
-    tile = (ix // side) * (-(-ny // side)) + iy // side
-    return np.lexsort(((ix * ny + iy) * nz + iz, tile))
+    tile = _column_tiles(int(gi[0]), tx)[ix] * ty + _column_tiles(int(gi[1]), ty)[iy]
+    return np.lexsort(((ix * int(gi[1]) + iy) * int(gi[2]) + iz, tile))
 
 
 def mc_order(
     pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, n_mobile: int, block: int
 ) -> np.ndarray:
     """The order the MC compression runs its spheres in (neighbours close in memory):
-    by cell (`_cell_order`), or, when its trial spheres come in blocks (``n_mobile >
-    block``, `RestructureParams.mc_block`), by compact tiles of about ``block`` spheres
-    (`_tiled_order`)."""
+    by cell (`_cell_order`), or, when its trials run on tiles (``n_mobile > block``,
+    `RestructureParams.mc_block`), by tile (`_tiled_order`). The result does not depend
+    on it."""
     if n_mobile > block:
         return _tiled_order(pos, gi, gf, block)
     return _cell_order(pos, gi, gf)

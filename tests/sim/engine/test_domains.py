@@ -93,6 +93,21 @@ def test_result_does_not_depend_on_the_thread_count(gas):
     assert not np.array_equal(q4, q1)
 
 
+def test_result_does_not_depend_on_the_numbering(gas):
+    """The spheres stored in another order (as `sim.restructure` sorts them by tile for
+    memory locality) make the same moves, sphere for sphere, bit for bit: the trial
+    sphere is drawn from its tile's spheres in the order of ``mobile``."""
+    pos, mobile, gi, gf, skin = gas
+    q1, o1 = _run(gas, 2)
+    perm = np.random.default_rng(1).permutation(len(pos))
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.size)
+    q = pos[perm]
+    o = comp.mc_compress(q, inv[mobile], gi, gf, 0.1, 0.02, 20, 0, 0.0, 9, skin, block=300)
+    assert o[:3] == o1[:3] and o[4] == o1[4]
+    assert np.array_equal(q[inv], q1)
+
+
 def test_the_lists_never_decide(gas):
     """Other list skins (other references, lists and re-references) give the same moves:
     the lists decide which pairs are tested, never the outcome."""
