@@ -34,8 +34,9 @@ from numba import njit
 
 #: Estimated bytes per grid cell (the ``head`` entry) and per sphere (positions, the
 #: linked lists and the per-sphere work arrays of the kernels, the packings returned;
-#: measured ~730 B per sphere at N = 10^5), used to refuse systems whose cell lists
-#: would not fit in memory before allocating them.
+#: measured ~730 B per sphere at N = 10^5, plus ~240 B for the drop and roll's
+#: `NeighbourLists`), used to refuse systems whose cell lists would not fit in memory
+#: before allocating them.
 BYTES_PER_CELL = 8
 BYTES_PER_SPHERE = 1024
 
