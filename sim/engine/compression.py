@@ -243,7 +243,7 @@ def mc_compress(
         from .domains import mc_compress_tiled
 
         args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin)
-        return mc_compress_tiled(*args, int(block), int(threads))
+        return mc_compress_tiled(*args, int(block), int(threads), list_start)
     state = stream_state(0 if legacy else seed)
     args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, state, legacy)
     return (*_mc_kernel(*args, skin, list_start), 0)

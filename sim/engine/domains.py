@@ -34,8 +34,10 @@ and writes neighbour lists of spheres whose references lie within ``1 + 1.5 skin
 T, and the nearest other tile of its colour is at least `MIN_TILE_CELLS` cells (``>= 4
 (1 + skin)``) away. Each tile draws from its own stream, so the result, bit for bit,
 does not depend on how many threads run the tiles or in which order they finish. The
-lists are allocated at their geometric bound (`sim.engine.compression.list_capacity`),
-so that no thread has to grow them.
+lists have `sim.engine.compression.MC_LIST_START` entries (~15 are used at Phi 0.58),
+and a tile's thread cannot grow them: when one fills up, the stage runs again from its
+start with lists twice as long (the same result; at the default capacity this has not
+been seen outside tests).
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from .cells import wrap_coord
 from .compression import (
     _X,
     ACCEPTED,
+    MC_LIST_START,
     REJECTED,
     _hits,
     _near_reference,
@@ -299,16 +302,36 @@ def _colours(tx, ty):
 
 @njit(cache=True)
 def _tiled_kernel(
-    pos, mobile, gi, gf, delta, temp, sweeps, window, tol, master, states, skin, tx, ty, parallel
+    pos,
+    mobile,
+    gi,
+    gf,
+    delta,
+    temp,
+    sweeps,
+    window,
+    tol,
+    master,
+    states,
+    skin,
+    tx,
+    ty,
+    parallel,
+    capacity,
 ):
+    """The sweeps (module docstring) with neighbour lists of ``capacity`` entries; moves
+    ``pos`` only at the end. ``accepted`` is -2 when a list filled up (run again with
+    longer lists: the lists never decide the outcome) and -1 when one outgrew its
+    geometric bound (only possible with overlapping spheres)."""
     n = pos.shape[0]
     nm = mobile.shape[0]
     nx = gi[0]
     ny = gi[1]
     bound = int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
-    W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, bound)
+    W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, capacity)
     if nbl.shape[0] == 0:
         return -1, 0, 0, 0, 0
+    full = -1 if nbl.shape[1] - 1 >= bound else -2
     colours = _colours(tx, ty)
     ncol = colours.shape[0]
     per = colours.shape[1]
@@ -373,7 +396,7 @@ def _tiled_kernel(
                     tally,
                 )
             if not ok:
-                return -1, 0, 0, 0, 0
+                return full, 0, 0, 0, 0
         done = sw + 1
         if window > 0 and done % window == 0:
             zm = mean_height(W, mobile)
@@ -401,12 +424,14 @@ def mc_compress_tiled(
     skin: float,
     block: int,
     threads: int,
+    list_start: int = MC_LIST_START,
 ) -> tuple[int, int, int, int, int]:
     """The compression on checkerboard tiles of about ``block`` mobile spheres (module
     docstring), the tiles of a colour on ``threads`` threads (the result does not depend
     on it). Returns ``(accepted, tried, sweeps_done, rereferences, boundary)``, the last
     the trials rejected for leaving their tile; ``accepted = -1`` if a list outgrew its
-    bound (only possible with overlapping spheres)."""
+    bound (only possible with overlapping spheres). Lists start with ``list_start``
+    entries."""
     import numba
 
     tx, ty = tile_layout(gi, int(mobile.shape[0]), block)
@@ -420,12 +445,19 @@ def mc_compress_tiled(
     states = np.stack([stream_state(c) for c in root.spawn(tx * ty)])
     per_colour = (tx // (2 if tx > 1 else 1)) * (ty // (2 if ty > 1 else 1))
     parallel = threads > 1 and per_colour >= 2
-    args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, master, states, skin, tx, ty)
-    if not parallel:
-        return _tiled_kernel(*args, False)
     before = numba.get_num_threads()
-    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    if parallel:
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     try:
-        return _tiled_kernel(*args, True)
+        capacity = list_start
+        while True:
+            # lists too short for a tile's thread to grow them: the stage runs again,
+            # from the same positions and streams, with lists twice as long (the same
+            # result: the lists decide which pairs are tested, never the outcome)
+            args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, master.copy())
+            out = _tiled_kernel(*args, states.copy(), skin, tx, ty, parallel, capacity)
+            if out[0] != -2:
+                return out
+            capacity = 2 * capacity + 1
     finally:
         numba.set_num_threads(before)
