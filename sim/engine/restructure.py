@@ -23,9 +23,10 @@ xoshiro256** stream seeded from its child, `sim.engine.streams`; the dilation an
 drop and roll from numba's generator). Everything runs on one thread except the MC of
 packings with more than ``mc_block`` mobile spheres, whose tiles draw from streams of
 their own (`sim.engine.domains`): no result depends on the thread count. The MC and
-the drop and roll work on the spheres renumbered by cell (for memory locality at large
-N); the draws, the neighbour orders and the float operations are those of the original
-numbering, so the result does not depend on it.
+the drop and roll work on the spheres renumbered for memory locality at large N (the
+MC by cell or tile, the drop and roll by height); the draws, the neighbour orders and the
+float operations are those of the original numbering, so the result does not depend on
+it.
 
 The input must be a hard-sphere packing (`check_hard_spheres`: no overlap beyond 1e-9 d,
 no centre below the floor; `OverlapError` otherwise), and the cell lists must fit in
@@ -539,10 +540,12 @@ def restructure(
     zmax = float(pos[:, 2].max()) + 1.0
     step = _fit_step(params.drop_step, lx, ly, params.contact_tol, "restructure")
     gi, gf = make_grid(lx, ly, zmin, zmax, 1.0 + step + params.contact_tol + 1e-9)
-    # the drop and roll also runs on the spheres sorted by cell; the cell lists are filled
-    # and the unstable spheres listed in the original order, so every turn sees the same
-    # neighbours in the same order and the result is unchanged
-    perm = _cell_order(pos, gi, gf)
+    # the drop and roll runs on the spheres sorted by height: its rounds visit them in
+    # height order, so consecutive turns, and their neighbours, lie close in memory (at
+    # N = 10^5 the stage takes 4.8-5.4 s instead of 8.3-9.5 s in cell order); the cell
+    # lists are filled and the unstable spheres listed in the original order, so every
+    # turn sees the same neighbours in the same order and the result is unchanged
+    perm = np.argsort(pos[:, 2], kind="stable")
     inv = np.empty_like(perm)
     inv[perm] = np.arange(perm.size)
     pos_d = pos[perm]
