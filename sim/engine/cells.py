@@ -202,6 +202,34 @@ def wrap(pos, i, gf):
     pos[i, 1] = wrap_coord(pos[i, 1], gf[1])
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def _cell_and_gaps(x0, x1, x2, gi, gf):
+    """The cell ``(ix, iy, iz)`` of the point and its distances to the cell's lower and
+    upper faces in x, y and z (``>= 0``): how far the neighbouring cells are."""
+    ny, nz = gi[1], gi[2]
+    c = cell_index(x0, x1, x2, gi, gf)
+    iz0 = c % nz
+    iy0 = (c // nz) % ny
+    ix0 = c // (nz * ny)
+    gxm = max(x0 - ix0 * gf[3], 0.0)
+    gxp = max((ix0 + 1) * gf[3] - x0, 0.0)
+    gym = max(x1 - iy0 * gf[4], 0.0)
+    gyp = max((iy0 + 1) * gf[4] - x1, 0.0)
+    gzm = max(x2 - (gf[2] + iz0 * gf[5]), 0.0)
+    gzp = max(gf[2] + (iz0 + 1) * gf[5] - x2, 0.0)
+    return ix0, iy0, iz0, gxm, gxp, gym, gyp, gzm, gzp
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _periodic(i, n):
+    """A cell index at most one step outside ``0 .. n - 1`` folded back (periodic)."""
+    if i < 0:
+        return i + n
+    if i >= n:
+        return i - n
+    return i
+
+
 @njit(cache=True, _nrt=False)
 def neighbour_cells(x0, x1, x2, gi, gf, out, reach):
     """The cells around the point that can hold a sphere centre within ``reach`` of it
@@ -212,33 +240,15 @@ def neighbour_cells(x0, x1, x2, gi, gf, out, reach):
     so the spheres found, and their order, are those of the full block scan. Every
     sphere within ``min(wx, wy, wz)`` of the point lies in the block."""
     nx, ny, nz = gi[0], gi[1], gi[2]
-    c = cell_index(x0, x1, x2, gi, gf)
-    iz0 = c % nz
-    iy0 = (c // nz) % ny
-    ix0 = c // (nz * ny)
-    # distances from the point to the faces of its cell (lower and upper neighbours)
-    gxm = max(x0 - ix0 * gf[3], 0.0)
-    gxp = max((ix0 + 1) * gf[3] - x0, 0.0)
-    gym = max(x1 - iy0 * gf[4], 0.0)
-    gyp = max((iy0 + 1) * gf[4] - x1, 0.0)
-    gzm = max(x2 - (gf[2] + iz0 * gf[5]), 0.0)
-    gzp = max(gf[2] + (iz0 + 1) * gf[5] - x2, 0.0)
+    ix0, iy0, iz0, gxm, gxp, gym, gyp, gzm, gzp = _cell_and_gaps(x0, x1, x2, gi, gf)
     r = reach + 1e-9
     r2 = r * r
     k = 0
     for ddx in range(-1, 2):
-        ix = ix0 + ddx
-        if ix < 0:
-            ix += nx
-        elif ix >= nx:
-            ix -= nx
+        ix = _periodic(ix0 + ddx, nx)
         gx = gxm if ddx < 0 else (gxp if ddx > 0 else 0.0)
         for ddy in range(-1, 2):
-            iy = iy0 + ddy
-            if iy < 0:
-                iy += ny
-            elif iy >= ny:
-                iy -= ny
+            iy = _periodic(iy0 + ddy, ny)
             gy = gym if ddy < 0 else (gyp if ddy > 0 else 0.0)
             gxy = gx * gx + gy * gy
             if gxy > r2:
@@ -452,31 +462,14 @@ def _reference_cells(x0, x1, x2, gi, gf, out, par):
     """`neighbour_cells` of the references' grid, keeping the cells that can hold a
     reference in reach (`_in_reach`) of one at the point (their order does not matter)."""
     nx, ny, nz = gi[0], gi[1], gi[2]
-    c = cell_index(x0, x1, x2, gi, gf)
-    iz0 = c % nz
-    iy0 = (c // nz) % ny
-    ix0 = c // (nz * ny)
-    gxm = max(x0 - ix0 * gf[3], 0.0)
-    gxp = max((ix0 + 1) * gf[3] - x0, 0.0)
-    gym = max(x1 - iy0 * gf[4], 0.0)
-    gyp = max((iy0 + 1) * gf[4] - x1, 0.0)
-    gzm = max(x2 - (gf[2] + iz0 * gf[5]), 0.0)
-    gzp = max(gf[2] + (iz0 + 1) * gf[5] - x2, 0.0)
+    ix0, iy0, iz0, gxm, gxp, gym, gyp, gzm, gzp = _cell_and_gaps(x0, x1, x2, gi, gf)
     rl = par[2] + 1e-9
     k = 0
     for ddx in range(-1, 2):
-        ix = ix0 + ddx
-        if ix < 0:
-            ix += nx
-        elif ix >= nx:
-            ix -= nx
+        ix = _periodic(ix0 + ddx, nx)
         gx = gxm if ddx < 0 else (gxp if ddx > 0 else 0.0)
         for ddy in range(-1, 2):
-            iy = iy0 + ddy
-            if iy < 0:
-                iy += ny
-            elif iy >= ny:
-                iy -= ny
+            iy = _periodic(iy0 + ddy, ny)
             gy = gym if ddy < 0 else (gyp if ddy > 0 else 0.0)
             q = max(math.sqrt(gx * gx + gy * gy) - par[0], 0.0)
             if q > rl:

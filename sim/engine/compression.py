@@ -88,7 +88,8 @@ _X = 0
 _R = 3
 
 
-def list_capacity(skin: float) -> int:
+@njit(cache=True)
+def list_capacity(skin):
     """Most spheres a neighbour list of radius ``1 + skin`` can hold (module docstring)."""
     return int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
 
@@ -234,14 +235,14 @@ def mc_compress(
         raise ValueError(f"mc_compress: block must be an integer >= 1, got {block!r}")
     if isinstance(threads, bool) or int(threads) != threads or threads < 1:
         raise ValueError(f"mc_compress: threads must be an integer >= 1, got {threads!r}")
-    if block is not None and nm > block:
+    from .domains import mc_compress_tiled, tile_layout  # (domains builds on this module)
+
+    if block is not None and nm > block and tile_layout(gi, nm, int(block)) != (1, 1):
         if legacy:
             raise ValueError(
                 "mc_compress: the tiles (more mobile spheres than block) draw from "
                 "xoshiro256** streams only; generator 'mt19937' needs block=None"
             )
-        from .domains import mc_compress_tiled
-
         args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin)
         return mc_compress_tiled(*args, int(block), int(threads), list_start)
     state = stream_state(0 if legacy else seed)
@@ -367,7 +368,7 @@ def work_arrays(pos, mobile, gi, gf, skin, capacity):
     is_mobile = np.zeros(n, dtype=np.bool_)
     for a in range(mobile.shape[0]):
         is_mobile[mobile[a]] = True
-    bound = int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
+    bound = list_capacity(skin)
     nbl = np.empty((n, max(1, min(capacity, bound)) + 1), dtype=np.int32)
     d2buf = np.empty(bound + 1)
     cells = np.empty(27, dtype=np.int64)
@@ -414,7 +415,7 @@ def _mc_kernel(
     W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, list_start)
     if nbl.shape[0] == 0:
         return -1, 0, 0, 0
-    bound = int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
+    bound = list_capacity(skin)
     d2buf = np.empty(bound + 1)
     cells = np.empty(27, dtype=np.int64)
     rerefs = 0

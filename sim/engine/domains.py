@@ -58,6 +58,7 @@ from .compression import (
     _near_reference,
     _place,
     _try_move,
+    list_capacity,
     mean_height,
     work_arrays,
 )
@@ -327,7 +328,7 @@ def _tiled_kernel(
     nm = mobile.shape[0]
     nx = gi[0]
     ny = gi[1]
-    bound = int(math.floor(((3.0 + skin) / (1.0 - skin)) ** 3)) + 1
+    bound = list_capacity(skin)
     W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, capacity)
     if nbl.shape[0] == 0:
         return -1, 0, 0, 0, 0
@@ -363,38 +364,12 @@ def _tiled_kernel(
         geo = (colx, coly, ty, delta, temp, skin)
         for c in range(ncol):
             tiles = colours[order[c]]
-            if parallel:
-                ok = _colour_parallel(
-                    tiles,
-                    geo,
-                    start,
-                    members,
-                    W,
-                    rcl,
-                    mobile,
-                    is_mobile,
-                    nbl,
-                    d2,
-                    cells,
-                    states,
-                    tally,
-                )
-            else:
-                ok = _colour_serial(
-                    tiles,
-                    geo,
-                    start,
-                    members,
-                    W,
-                    rcl,
-                    mobile,
-                    is_mobile,
-                    nbl,
-                    d2,
-                    cells,
-                    states,
-                    tally,
-                )
+            args = (tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2, cells)
+            ok = (
+                _colour_parallel(*args, states, tally)
+                if parallel
+                else _colour_serial(*args, states, tally)
+            )
             if not ok:
                 return full, 0, 0, 0, 0
         done = sw + 1
@@ -427,7 +402,8 @@ def mc_compress_tiled(
     list_start: int = MC_LIST_START,
 ) -> tuple[int, int, int, int, int]:
     """The compression on checkerboard tiles of about ``block`` mobile spheres (module
-    docstring), the tiles of a colour on ``threads`` threads (the result does not depend
+    docstring; `sim.engine.compression.mc_compress` calls it when `tile_layout` gives
+    more than one tile), the tiles of a colour on ``threads`` threads (the result does not depend
     on it). Returns ``(accepted, tried, sweeps_done, rereferences, boundary)``, the last
     the trials rejected for leaving their tile; ``accepted = -1`` if a list outgrew its
     bound (only possible with overlapping spheres). Lists start with ``list_start``
@@ -435,11 +411,6 @@ def mc_compress_tiled(
     import numba
 
     tx, ty = tile_layout(gi, int(mobile.shape[0]), block)
-    if tx * ty == 1:  # one tile: the uniform choice among all mobile spheres
-        from .compression import mc_compress
-
-        args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin)
-        return mc_compress(*args, generator="xoshiro256**")
     root = np.random.SeedSequence(seed)
     master = stream_state(root.spawn(1)[0])
     states = np.stack([stream_state(c) for c in root.spawn(tx * ty)])
