@@ -6,6 +6,15 @@ SHA-256, scalar results compared exactly). The entry points used (the `bridgesta
 and `sim.deposit` / `sim.restructure` / `sim.find_bridges` / `theory.simulate_paths`) are the
 stable public surface, so the record survives internal reorganisation: any change of a bit in
 a packing, a run file, a bridges table, results.json or an SDE ensemble is caught.
+
+**Numeric environment.** Bit-for-bit holds for a given seed in a given numeric environment.
+Two libraries choose their kernels by CPU at run time and differ in the last bits between
+choices: numpy's SIMD transcendental functions (``arccos``, ``arctan2``, ``exp``... in the
+bridges' angles, the SDE's fast path; AVX-512 against AVX2) and OpenBLAS's kernels (in the
+fits of results.json). The record is made, and checked, with numpy held to its x86-64-v3
+(AVX2) dispatch and OpenBLAS to its Haswell kernels (`PINNED_ENV`), the environment of every
+machine without AVX-512; the numba kernels of the simulator give the same bits on AVX2 and
+AVX-512 machines.
 """
 
 from __future__ import annotations
@@ -17,6 +26,16 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
+#: The numeric environment of the record (module docstring): numpy's AVX-512 dispatch targets
+#: (names of numpy 2.4 and of earlier versions; absent ones are ignored) switched off, and
+#: OpenBLAS's Haswell (AVX2) kernels; both are read when the libraries load.
+PINNED_ENV = {
+    "NPY_DISABLE_CPU_FEATURES": (
+        "X86_V4 AVX512_ICL AVX512_SPR AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL"
+    ),
+    "OPENBLAS_CORETYPE": "Haswell",
+}
 
 
 def _h(*arrays) -> str:
