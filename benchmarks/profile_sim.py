@@ -8,7 +8,8 @@ inside them). Before it exits, the child writes ``/tmp/perf-PID.map``: the addre
 size of every function in the compiled library of every kernel of `sim`, the symbol file
 that ``perf report`` reads for code made at run time. The report's samples are then
 summed per function (numba's mangled names read back as ``sim.engine.domains._run_tile``
-and so on; a function inlined into its caller counts as the caller). The percentages are
+and so on; a function inlined into its caller counts as the caller; sizes from the symbol
+table of each library's object code). The percentages are
 of the samples in `sim`'s kernels: compilation, which takes most of the run, is left out.
 The stage times come from `sim.CycleInfo`.
 
@@ -24,6 +25,7 @@ import math
 import os
 import re
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -53,10 +55,35 @@ def kernel_name(mangled: str) -> str:
     return ".".join(parts) if parts else mangled
 
 
-def sim_functions(package: str = "sim") -> list[tuple[int, str]]:
-    """``(address, mangled name)`` of every function compiled so far in the libraries of
+def elf_function_sizes(obj: bytes) -> dict[str, int]:
+    """``{name: size}`` of the functions in the symbol table of an ELF64 little-endian
+    object (numba's compiled library); empty if it is not one."""
+    if obj[:4] != b"\x7fELF" or obj[4] != 2 or obj[5] != 1:
+        return {}
+    shoff = struct.unpack_from("<Q", obj, 0x28)[0]
+    shentsize, shnum = struct.unpack_from("<HH", obj, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", obj, shoff + k * shentsize) for k in range(shnum)]
+    sizes = {}
+    for sh in sections:
+        if sh[1] != 2:  # SHT_SYMTAB
+            continue
+        strtab = sections[sh[6]]
+        for off in range(sh[4], sh[4] + sh[5], 24):
+            st_name, st_info, _other, _shndx, _value, st_size = struct.unpack_from(
+                "<IBBHQQ", obj, off
+            )
+            if st_info & 0xF == 2 and st_size > 0:  # STT_FUNC
+                start = strtab[4] + st_name
+                end = obj.index(b"\0", start)
+                sizes[obj[start:end].decode()] = int(st_size)
+    return sizes
+
+
+def sim_functions(package: str = "sim") -> list[tuple[int, str, int]]:
+    """``(address, mangled name, size)`` of every function compiled so far in the libraries of
     the numba kernels of ``package`` (compiled in this process: the libraries loaded from
-    numba's cache give no addresses)."""
+    numba's cache give no addresses; size 0 where the object's symbol table does not
+    give it)."""
     from numba.core.registry import CPUDispatcher
 
     out = set()
@@ -74,23 +101,30 @@ def sim_functions(package: str = "sim") -> list[tuple[int, str]]:
                     names = [f.name for f in lib.get_defined_functions()]
                 except Exception:  # loaded from the cache: only its entry point is known
                     names = [cres.fndesc.llvm_func_name]
+                try:
+                    sizes = elf_function_sizes(lib._get_compiled_object())
+                except Exception:
+                    sizes = {}
                 for fn in names:
                     try:
                         addr = lib.get_pointer_to_function(fn)
                     except Exception:
                         continue
                     if addr:
-                        out.add((int(addr), fn))
+                        out.add((int(addr), fn, sizes.get(fn, 0)))
     return sorted(out)
 
 
-def write_perf_map(path: Path, functions: list[tuple[int, str]]) -> int:
-    """Write ``functions`` as a perf map (``START SIZE NAME`` in hex, one per line; each
-    function taken to end where the next begins, at most 64 KiB). Returns the count."""
+def write_perf_map(path: Path, functions: list[tuple[int, str, int]]) -> int:
+    """Write ``functions`` as a perf map (``START SIZE NAME`` in hex, one per line): the
+    size from the symbol table, or, where it is unknown, up to where the next function
+    begins (at most 64 KiB). Returns the count."""
     with open(path, "w") as f:
-        for k, (addr, name) in enumerate(functions):
-            end = functions[k + 1][0] if k + 1 < len(functions) else addr + 4096
-            f.write(f"{addr:x} {min(end - addr, 1 << 16):x} {name}\n")
+        for k, (addr, name, size) in enumerate(functions):
+            if size <= 0:
+                end = functions[k + 1][0] if k + 1 < len(functions) else addr + 4096
+                size = min(end - addr, 1 << 16)
+            f.write(f"{addr:x} {size:x} {name}\n")
     return len(functions)
 
 

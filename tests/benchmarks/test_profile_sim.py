@@ -40,11 +40,13 @@ def test_perf_map_lists_the_kernels_compiled_here(tmp_path, monkeypatch):
     probe.thrice = thrice
     monkeypatch.setitem(sys.modules, "probepkg.kernels", probe)
     funcs = profile_sim.sim_functions("probepkg")
-    assert any(profile_sim.kernel_name(n).endswith(".thrice") for _, n in funcs)
+    assert any(profile_sim.kernel_name(n).endswith(".thrice") for _, n, _ in funcs)
+    sizes = [z for _, n, z in funcs if profile_sim.kernel_name(n).endswith(".thrice")]
+    assert all(16 <= z < 1 << 16 for z in sizes)  # from the object's symbol table
     assert profile_sim.sim_functions("nosuchpkg") == []
     path = tmp_path / "perf.map"
     assert profile_sim.write_perf_map(path, funcs) == len(funcs)
     rows = [line.split(" ", 2) for line in path.read_text().splitlines()]
     addrs = [int(a, 16) for a, _, _ in rows]
     assert addrs == sorted(addrs) and all(0 < int(z, 16) <= 1 << 16 for _, z, _ in rows)
-    assert {n for _, _, n in rows} == {n for _, n in funcs}
+    assert {n for _, _, n in rows} == {n for _, n, _ in funcs}
