@@ -57,7 +57,9 @@ def kernel_name(mangled: str) -> str:
 
 def elf_function_sizes(obj: bytes) -> dict[str, int]:
     """``{name: size}`` of the functions in the symbol table of an ELF64 little-endian
-    object (numba's compiled library); empty if it is not one."""
+    object (numba's compiled library); empty if it is not one. (llvmlite's
+    ``ObjectFileRef`` gives the sections of an object but not its symbols, and the
+    package has no ELF reader among its dependencies: the table is read here.)"""
     if obj[:4] != b"\x7fELF" or obj[4] != 2 or obj[5] != 1:
         return {}
     shoff = struct.unpack_from("<Q", obj, 0x28)[0]
@@ -128,7 +130,8 @@ def write_perf_map(path: Path, functions: list[tuple[int, str, int]]) -> int:
     return len(functions)
 
 
-def child(n: int, cycles: int, threads: int) -> None:
+def child(n: int, cycles: int, threads: int, note: Path) -> None:
+    """The profiled cycles; writes this process's perf map and its path into ``note``."""
     import sim
 
     side = 10.0 * math.sqrt(n / 2200.0)
@@ -142,7 +145,9 @@ def child(n: int, cycles: int, threads: int) -> None:
         stages["MC compression"] += info.t_compression
         stages["drop and roll"] += info.t_drop
     wall = time.perf_counter() - t0
-    count = write_perf_map(Path(f"/tmp/perf-{os.getpid()}.map"), sim_functions())
+    perf_map = Path(f"/tmp/perf-{os.getpid()}.map")  # where perf report looks for it
+    count = write_perf_map(perf_map, sim_functions())
+    note.write_text(str(perf_map))
     print(f"N = {n}, {cycles} cycles, {threads} thread(s): {wall / cycles:.4f} s per cycle")
     for k, v in stages.items():
         print(f"  {k:15s} {v / cycles:.4f} s per cycle ({100 * v / wall:.0f} %)")
@@ -175,27 +180,29 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=40, help="cycles profiled (default 40)")
     ap.add_argument("--threads", type=int, default=1, help="MC threads (default 1)")
     ap.add_argument("--top", type=int, default=25, help="functions listed (default 25)")
-    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)  # the note of the map
     a = ap.parse_args()
     for name in ("n", "cycles", "threads", "top"):
         if getattr(a, name) < 1:
             ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
-    if a.child:
-        child(a.n, a.cycles, a.threads)
+    if a.child is not None:
+        child(a.n, a.cycles, a.threads, a.child)
         return
     if shutil.which("perf") is None:
         sys.exit("profile_sim: needs Linux perf on the PATH (e.g. apt install linux-perf)")
     with tempfile.TemporaryDirectory() as d:
         data = Path(d) / "perf.data"
         env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(d) / "numba-cache"))
-        cmd = [sys.executable, __file__, "--child", "--n", str(a.n), "--cycles", str(a.cycles)]
-        cmd += ["--threads", str(a.threads)]
+        note = Path(d) / "map-path"
+        cmd = [sys.executable, __file__, "--child", str(note), "--n", str(a.n)]
+        cmd += ["--cycles", str(a.cycles), "--threads", str(a.threads)]
         subprocess.run(["perf", "record", "-q", "-F", "999", "-o", str(data), "--", *cmd],
                        env=env, check=True)
-        report(data, a.top)
-    for f in Path("/tmp").glob("perf-*.map"):  # the child's map (and strays of earlier runs)
-        if f.stat().st_uid == os.getuid():
-            f.unlink(missing_ok=True)
+        try:
+            report(data, a.top)
+        finally:
+            if note.exists():  # the child's map only (other processes' maps are theirs)
+                Path(note.read_text()).unlink(missing_ok=True)
 
 
 if __name__ == "__main__":
