@@ -17,8 +17,9 @@ runs its tiles on K threads (`sim.engine.domains`; the same result), and its MC 
 per wall second.
 
 Run: ``python benchmarks/bench_sim.py [--quick] [--sizes 500,2200] [--cycles K]
-[--mc-block K] [--parallel]`` (``--parallel``: two N = 2200 chains at once, one per
-core, against one alone: the aggregate throughput of chains in parallel).
+[--mc-block K] [--mc-tile-sweeps K] [--parallel]`` (``--parallel``: two N = 2200 chains
+at once, one per core, against one alone: the aggregate throughput of chains in
+parallel).
 """
 
 from __future__ import annotations
@@ -103,6 +104,7 @@ def mc_throughput(
             generator=generator,
             block=block,
             threads=threads,
+            tile_sweeps=params.mc_tile_sweeps,
         )
 
     run(pos.copy(), 1)  # compile / cache load
@@ -236,6 +238,13 @@ def main() -> None:
         "the uniform choice of trial spheres at every N)",
     )
     ap.add_argument(
+        "--mc-tile-sweeps",
+        type=int,
+        default=None,
+        help="RestructureParams.mc_tile_sweeps of the cycles (sweeps per draw of the MC's "
+        "tiling; default 10; only for N_mobile > mc_block)",
+    )
+    ap.add_argument(
         "--parallel",
         action="store_true",
         help="also measure two N = 2200 chains run at once (both cores) against one alone",
@@ -250,9 +259,14 @@ def main() -> None:
     ap.add_argument("--chain", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=1, help=argparse.SUPPRESS)
     args = ap.parse_args()
-    params = sim.RestructureParams()
-    if args.mc_block is not None:
-        params = sim.RestructureParams(mc_block=args.mc_block)
+    knobs = {"mc_block": args.mc_block, "mc_tile_sweeps": args.mc_tile_sweeps}
+    try:
+        params = sim.RestructureParams(**{k: v for k, v in knobs.items() if v is not None})
+    except ValueError as e:
+        ap.error(str(e))
+    passed = []  # the same knobs for each size's process
+    for flag, v in (("--mc-block", args.mc_block), ("--mc-tile-sweeps", args.mc_tile_sweeps)):
+        passed += [] if v is None else [flag, str(v)]
     comp = importlib.import_module("sim.engine.compression")
     if args.mc_generator is not None:
         if args.mc_generator not in comp.GENERATORS:
@@ -285,7 +299,7 @@ def main() -> None:
         out = subprocess.run(
             [sys.executable, __file__, "--one", str(n), "--cycles", str(cycles)]
             + ([] if args.mc_generator is None else ["--mc-generator", args.mc_generator])
-            + ([] if args.mc_block is None else ["--mc-block", str(args.mc_block)])
+            + passed
             + ["--threads", str(args.threads)],
             check=True,
             capture_output=True,
@@ -312,8 +326,7 @@ def main() -> None:
             f"trials lost at tile boundaries {100 * r['boundary_fraction']:.2f} %"
         )
     if args.parallel:
-        extra = [] if args.mc_block is None else ["--mc-block", str(args.mc_block)]
-        one, two = parallel_chains(2200, max(10, 5 * cycles), extra)
+        one, two = parallel_chains(2200, max(10, 5 * cycles), passed)
         print(
             f"chains in parallel (N = 2200): one chain {one:.2f} cycles/s, two at once "
             f"{two:.2f} cycles/s together = {two / one:.2f} x one (2 cores: at most 2)"

@@ -39,7 +39,8 @@ spheres (`sim.engine.domains`): each a single-sphere Metropolis move with the sa
 proposal and acceptance, restricted to the sphere's tile, with a random shift of the
 tiling every sweep; the tiles of one colour run on several threads, and every tile
 draws from its own stream, so the result does not depend on the thread count. A tile's
-positions, references and lists stay in cache instead of each trial missing it. With at
+positions, references and lists stay in cache instead of each trial missing it, for
+``tile_sweeps`` sweeps per draw of the tiling. With at
 most ``block`` mobile spheres (or a box too narrow for two tiles per side) the trial
 sphere is drawn uniformly among all of them, on one thread, from the stage's stream.
 
@@ -205,6 +206,7 @@ def mc_compress(
     generator: str | None = None,
     block: int | None = None,
     threads: int = 1,
+    tile_sweeps: int = 1,
 ) -> tuple[int, int, int, int, int]:
     """The Metropolis compression (module docstring) on the grid ``(gi, gf)`` (cell
     sides ``>= 1 + skin``; lists of initial capacity ``list_start``). Moves ``pos`` in
@@ -222,8 +224,9 @@ def mc_compress(
 
     ``block`` (default: none, whatever the size): with more mobile spheres than that, the
     trials run on checkerboard tiles of about ``block`` spheres (`sim.engine.domains`;
-    xoshiro256** only), the tiles of one colour on ``threads`` threads: the result does
-    not depend on ``threads``."""
+    xoshiro256** only), ``tile_sweeps`` sweeps per draw of the tiling (each tile's rows
+    then serve that many trials per sphere while they are in cache), the tiles of one
+    colour on ``threads`` threads: the result does not depend on ``threads``."""
     gen = MC_GENERATOR if generator is None else generator
     if gen not in GENERATORS:
         raise ValueError(f"mc_compress: generator must be one of {GENERATORS}, got {gen!r}")
@@ -235,6 +238,8 @@ def mc_compress(
         raise ValueError(f"mc_compress: block must be an integer >= 1, got {block!r}")
     if isinstance(threads, bool) or int(threads) != threads or threads < 1:
         raise ValueError(f"mc_compress: threads must be an integer >= 1, got {threads!r}")
+    if isinstance(tile_sweeps, bool) or int(tile_sweeps) != tile_sweeps or tile_sweeps < 1:
+        raise ValueError(f"mc_compress: tile_sweeps must be an integer >= 1, got {tile_sweeps!r}")
     from .domains import mc_compress_tiled, tile_layout  # (domains builds on this module)
 
     if block is not None and nm > block and tile_layout(gi, nm, int(block)) != (1, 1):
@@ -244,7 +249,7 @@ def mc_compress(
                 "xoshiro256** streams only; generator 'mt19937' needs block=None"
             )
         args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin)
-        return mc_compress_tiled(*args, int(block), int(threads), list_start)
+        return mc_compress_tiled(*args, int(block), int(threads), list_start, tile_sweeps)
     state = stream_state(0 if legacy else seed)
     args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, state, legacy)
     return (*_mc_kernel(*args, skin, list_start), 0)

@@ -10,23 +10,38 @@ that allows to tiles of ``mc_block`` spheres (`tile_layout`). A tile's colour is
 parity of its two indices, so two tiles of one colour are separated by at least one
 tile of another colour.
 
-**A sweep.** A random shift of the tiling by whole cells (``0 <= sx < nx``, ``0 <= sy <
-ny``) and a random order of the colours are drawn from the stage's master stream. Each
-mobile sphere belongs to the tile holding its centre at the start of the sweep; a tile
-of ``n_T`` spheres gets ``n_T`` trials, each a sphere of that tile drawn uniformly, its
-displacement, and (only for a rise) the Metropolis uniform, from the tile's own
-xoshiro256** stream. A trial that would take the sphere out of its tile is rejected
-(counted: `mc_compress` returns them), so no sphere changes tile during a sweep.
+**A tiling, and its sweeps.** A random shift of the tiling by whole cells (``0 <= sx
+< nx``, ``0 <= sy < ny``) and a random order of the colours are drawn from the stage's
+master stream. Each mobile sphere belongs to the tile holding its centre when the
+tiling is drawn; a tile of ``n_T`` spheres then gets ``k n_T`` trials, ``k`` =
+`sim.RestructureParams.mc_tile_sweeps` sweeps' worth, each a sphere of that tile drawn
+uniformly, its displacement, and (only for a rise) the Metropolis uniform, from the
+tile's own xoshiro256** stream, before the next tile runs; then the next tiling is
+drawn. A trial that would take the sphere out of its tile is rejected (counted:
+`mc_compress` returns them), so no sphere changes tile while a tiling holds. The last
+tiling of the stage, and of each early-stop window, is cut short so that the stage runs
+exactly its sweeps and tests its early stop where the uniform choice would.
 
-**Why the chain is valid.** For a given tiling, a sweep applies to each tile, ``n_T``
-times, a single-sphere Metropolis kernel with a symmetric proposal restricted to that
+**Why k sweeps per tiling.** A tile's positions, references and lists (~250 bytes a
+sphere, ~2 MB for 8192 spheres) stay in the caches while its trials run, but with one
+sweep per tiling each sphere gets one trial in expectation before the tile is left, so
+every sweep loads the tile's rows afresh from memory (at N = 10^5 a trial then costs
+~170-270 ns, against ~50-110 ns when the packing fits in the caches). With ``k = 10``
+the rows loaded serve ten trials each: the MC of a 10^5-sphere cycle took 1.95 s instead
+of 3.65 s (one thread, the same seeds). What changes: the tiling is redrawn every ``k``
+sweeps instead of every sweep (30 tilings in the 300 sweeps of a default cycle); a
+sphere moves ~``sqrt(k) delta / 3`` laterally in ``k`` sweeps, far less than a tile
+(~17 d), so the trials lost at the boundaries stay ~0.2 %.
+
+**Why the chain is valid.** For a given tiling, each tile gets ``k n_T`` applications
+of a single-sphere Metropolis kernel with a symmetric proposal restricted to that
 tile's spheres and to the tile itself; membership is invariant under it, so each
 application preserves the Boltzmann law of gravity among hard spheres, and so does
-their product over tiles and colours. The tiling is drawn independently of the state,
-and its random shift lets every cell face be crossed (ergodicity). What differs from a
-uniform choice among all spheres: the order of the trials, and the trials lost at tile
-boundaries (about ``2 E|dx| / L`` of them, ``E|dx| = delta / 4``: 0.3 % for tiles of
-17.5 d at ``delta = 0.1``).
+their product over tiles and colours. The tiling is drawn independently of the state
+(every ``k`` sweeps), and its random shift lets every cell face be crossed
+(ergodicity). What differs from a uniform choice among all spheres: the order of the
+trials, and the trials lost at tile boundaries (about ``2 E|dx| / L`` of them,
+``E|dx| = delta / 4``: 0.3 % for tiles of 17.5 d at ``delta = 0.1``).
 
 **Threads.** The tiles of one colour never touch the same data: a trial of a sphere in
 tile T reads positions within ``1 + 2 skin`` of T, the cell lists within one cell of T
@@ -171,10 +186,11 @@ def _extent(cols, a, w):
 
 @njit(cache=True, _nrt=False)
 def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cells, s, tally):
-    """The ``n_T`` trials of tile T (module docstring) from its stream ``s``; adds
+    """The ``k n_T`` trials of tile T (module docstring; ``k`` the last entry of ``geo``)
+    from its stream ``s``; adds
     accepted, tried, re-references and trials rejected at the tile boundary to
     ``tally[T]``. Returns False if a list outgrew its bound."""
-    colx, coly, ty, delta, temp, skin = geo
+    colx, coly, ty, delta, temp, skin, reps = geo
     lx = rcl.gf[0]
     ly = rcl.gf[1]
     wx = rcl.gf[3]
@@ -190,7 +206,7 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cel
     rerefs = 0
     boundary = 0
     ok = True
-    for _t in range(size):
+    for _t in range(size * reps):
         i = members[lo + below(s, size)]
         dx = delta * (uniform(s) - 0.5)
         dy = delta * (uniform(s) - 0.5)
@@ -227,7 +243,7 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cel
             ok = False
             break
     tally[T, 0] += acc
-    tally[T, 1] += size
+    tally[T, 1] += size * reps
     tally[T, 2] += rerefs
     tally[T, 3] += boundary
     return ok
@@ -319,11 +335,13 @@ def _tiled_kernel(
     ty,
     parallel,
     capacity,
+    tile_sweeps,
 ):
-    """The sweeps (module docstring) with neighbour lists of ``capacity`` entries; moves
-    ``pos`` only at the end. ``accepted`` is -2 when a list filled up (run again with
-    longer lists: the lists never decide the outcome) and -1 when one outgrew its
-    geometric bound (only possible with overlapping spheres)."""
+    """The sweeps (module docstring), ``tile_sweeps`` of them per tiling, with neighbour
+    lists of ``capacity`` entries; moves ``pos`` only at the end. ``accepted`` is -2
+    when a list filled up (run again with longer lists: the lists never decide the
+    outcome) and -1 when one outgrew its geometric bound (only possible with
+    overlapping spheres)."""
     n = pos.shape[0]
     nm = mobile.shape[0]
     nx = gi[0]
@@ -350,7 +368,10 @@ def _tiled_kernel(
     order = np.arange(ncol)
     done = 0
     z_ref = mean_height(W, mobile)
-    for sw in range(sweeps):
+    while done < sweeps:
+        reps = min(tile_sweeps, sweeps - done)
+        if window > 0:
+            reps = min(reps, window - done % window)
         sx = below(master, nx) if tx > 1 else 0
         sy = below(master, ny) if ty > 1 else 0
         for k in range(ncol - 1, 0, -1):  # a random order of the colours (Fisher-Yates)
@@ -361,7 +382,7 @@ def _tiled_kernel(
         _shifted_columns(colx, txmap, sx)
         _shifted_columns(coly, tymap, sy)
         _assign(W, mobile, gf[0], gf[1], gf[3], gf[4], colx, coly, ty, start, members, label)
-        geo = (colx, coly, ty, delta, temp, skin)
+        geo = (colx, coly, ty, delta, temp, skin, reps)
         for c in range(ncol):
             tiles = colours[order[c]]
             args = (tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2, cells)
@@ -372,7 +393,7 @@ def _tiled_kernel(
             )
             if not ok:
                 return full, 0, 0, 0, 0
-        done = sw + 1
+        done += reps
         if window > 0 and done % window == 0:
             zm = mean_height(W, mobile)
             if z_ref - zm < tol:
@@ -400,11 +421,13 @@ def mc_compress_tiled(
     block: int,
     threads: int,
     list_start: int = MC_LIST_START,
+    tile_sweeps: int = 1,
 ) -> tuple[int, int, int, int, int]:
     """The compression on checkerboard tiles of about ``block`` mobile spheres (module
     docstring; `sim.engine.compression.mc_compress` calls it when `tile_layout` gives
-    more than one tile), the tiles of a colour on ``threads`` threads (the result does not depend
-    on it). Returns ``(accepted, tried, sweeps_done, rereferences, boundary)``, the last
+    more than one tile), ``tile_sweeps`` sweeps per tiling (`sim.RestructureParams.
+    mc_tile_sweeps`), the tiles of a colour on ``threads`` threads (the result does not
+    depend on it). Returns ``(accepted, tried, sweeps_done, rereferences, boundary)``, the last
     the trials rejected for leaving their tile; ``accepted = -1`` if a list outgrew its
     bound (only possible with overlapping spheres). Lists start with ``list_start``
     entries."""
@@ -426,7 +449,9 @@ def mc_compress_tiled(
             # from the same positions and streams, with lists twice as long (the same
             # result: the lists decide which pairs are tested, never the outcome)
             args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, master.copy())
-            out = _tiled_kernel(*args, states.copy(), skin, tx, ty, parallel, capacity)
+            out = _tiled_kernel(
+                *args, states.copy(), skin, tx, ty, parallel, capacity, tile_sweeps
+            )
             if out[0] != -2:
                 return out
             capacity = 2 * capacity + 1

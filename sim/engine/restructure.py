@@ -108,6 +108,13 @@ class RestructureParams:
       (`CycleInfo.mc_boundary_rejections`; 0.3 % of them at 10^5 spheres). The tiles of
       one colour run on several threads (`restructure`'s ``threads``) with the same
       result whatever their number. A tile's working set stays in cache.
+    - `mc_tile_sweeps`: sweeps per draw of the tiling (``>= 1``; only with tiles). Each
+      tile runs this many sweeps' worth of trials before the next tile, so the rows it
+      loads serve that many trials per sphere while they are in cache: at N = 10^5 the
+      default 10 halves the MC's time against 1 (1.95 s against 3.65 s a cycle). The
+      tiling is redrawn every `mc_tile_sweeps` sweeps; the chain keeps the Boltzmann law
+      and the steady state (tests/sim/engine/test_mc_stream.py). Packings of at most
+      `mc_block` mobile spheres do not use it.
     - `drop_step`: largest move of one sphere in one round of the drop and roll
       (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
       barely depend on it (ALGORITHMS.md section 5). Capped at
@@ -141,6 +148,7 @@ class RestructureParams:
     mc_stop_window: int = 0
     mc_stop_tol: float = 1e-4
     mc_block: int = 8192
+    mc_tile_sweeps: int = 10
     drop_step: float = 0.05
     contact_tol: float = 1e-6
     max_rounds: int = 20000
@@ -179,6 +187,7 @@ class RestructureParams:
         integer("mc_stop_window", 0)
         num("mc_stop_tol", 0.0, False)
         integer("mc_block", 1)
+        integer("mc_tile_sweeps", 1)
         num("drop_step", 0.0, True)
         num("contact_tol", 0.0, False)
         integer("max_rounds", 1)
@@ -529,6 +538,7 @@ def restructure(
             skin,
             block=params.mc_block,
             threads=n_threads,
+            tile_sweeps=params.mc_tile_sweeps,
         )
         pos[perm] = pos_mc
         if acc < 0:

@@ -32,11 +32,24 @@ def gas():
     return pos, mobile, gi, gf, skin
 
 
-def _run(gas, threads, block=300, sweeps=20, seed=9, delta=0.1):
+def _run(gas, threads, block=300, sweeps=20, seed=9, delta=0.1, tile_sweeps=1, window=0):
     pos, mobile, gi, gf, skin = gas
     q = pos.copy()
     out = comp.mc_compress(
-        q, mobile, gi, gf, delta, 0.02, sweeps, 0, 0.0, seed, skin, block=block, threads=threads
+        q,
+        mobile,
+        gi,
+        gf,
+        delta,
+        0.02,
+        sweeps,
+        window,
+        0.0 if window == 0 else 1e9,
+        seed,
+        skin,
+        block=block,
+        threads=threads,
+        tile_sweeps=tile_sweeps,
     )
     return q, out
 
@@ -75,22 +88,49 @@ def test_colours_separate_tiles():
                 assert dx >= 2 or dy >= 2, (tx, ty, a, b)
 
 
-def test_result_does_not_depend_on_the_thread_count(gas):
+@pytest.mark.parametrize("tile_sweeps", [1, 3])
+def test_result_does_not_depend_on_the_thread_count(gas, tile_sweeps):
     """One thread and two give the same moves, bit for bit, as does a second run with
     the same seed; another seed gives another result; no overlaps, no centre under the
-    floor; every trial of every sweep counted (one per mobile sphere)."""
+    floor; every trial of every sweep counted (one per mobile sphere), also when the
+    tiling holds for 3 sweeps (20 = 6 x 3 + 2: the last tiling is cut short)."""
     pos, mobile, gi, gf, _ = gas
     assert dom.tile_layout(gi, mobile.size, 300) == (4, 4)
-    q1, o1 = _run(gas, 1)
-    q2, o2 = _run(gas, 2)
-    q3, o3 = _run(gas, 2)
+    q1, o1 = _run(gas, 1, tile_sweeps=tile_sweeps)
+    q2, o2 = _run(gas, 2, tile_sweeps=tile_sweeps)
+    q3, o3 = _run(gas, 2, tile_sweeps=tile_sweeps)
     assert o1 == o2 == o3 and np.array_equal(q1, q2) and np.array_equal(q1, q3)
     acc, tried, done, rerefs, boundary = o1
     assert tried == 20 * mobile.size and done == 20 and acc > 0.3 * tried and rerefs > 0
     assert 0 < boundary < 0.02 * tried
     assert _min_distance(q1, SIDE) >= 1.0 - 1e-12 and q1[:, 2].min() >= 0.5
-    q4, o4 = _run(gas, 1, seed=10)
+    q4, o4 = _run(gas, 1, seed=10, tile_sweeps=tile_sweeps)
     assert not np.array_equal(q4, q1)
+
+
+def test_sweeps_per_tiling_change_the_trials_not_their_number(gas):
+    """Three sweeps per tiling make other trials than one (the tiling is drawn less
+    often) but as many, and the early stop is tested after a whole window (here 7
+    sweeps, with tilings of 3: 3 + 3 + 1), the same sweep as with one: a tolerance no
+    window can meet stops after the first."""
+    pos, mobile, gi, gf, _ = gas
+    q1, o1 = _run(gas, 1)
+    q3, o3 = _run(gas, 1, tile_sweeps=3)
+    assert o3[1] == o1[1] and not np.array_equal(q1, q3)
+    for k in (1, 3, 10):
+        _, o = _run(gas, 1, tile_sweeps=k, window=7)
+        assert o[2] == 7 and o[1] == 7 * mobile.size, (k, o)
+
+
+def test_sweeps_per_tiling_are_validated_and_unused_without_tiles(gas):
+    """``tile_sweeps`` must be an integer >= 1; without tiles (the uniform choice) it
+    changes nothing, bit for bit."""
+    for bad in (0, -2, 1.5, True):
+        with pytest.raises(ValueError, match="tile_sweeps"):
+            _run(gas, 1, tile_sweeps=bad)
+    q1, o1 = _run(gas, 1, block=None, sweeps=3)
+    q5, o5 = _run(gas, 1, block=None, sweeps=3, tile_sweeps=5)
+    assert o1 == o5 and np.array_equal(q1, q5)
 
 
 def test_result_does_not_depend_on_the_numbering(gas):

@@ -135,20 +135,28 @@ def test_new_stream_gives_the_same_steady_state(monkeypatch):
     _assert_same_steady_state(new, old, cycles, nblocks, ("new", "old"))
 
 
+@pytest.fixture(scope="module")
+def uniform_chain_2000():
+    """The uniform-choice chain the tiled ones are compared with (20 + 160 cycles)."""
+    return _chain(4, 160, 20, n=2000, side=11.5)
+
+
 @pytest.mark.slow
-def test_mc_tiles_give_the_same_steady_state():
+@pytest.mark.parametrize("tile_sweeps", [1, sim.RestructureParams().mc_tile_sweeps])
+def test_mc_tiles_give_the_same_steady_state(uniform_chain_2000, tile_sweeps):
     """Trials on checkerboard tiles (`sim.engine.domains`, as for more than
     `RestructureParams.mc_block` mobile spheres; here N = 2000 in an 11.5 x 11.5 d cell
-    with mc_block = 500: 2 x 2 tiles of 4 columns, each sweep with a random shift and
-    colour order, ~1 % of the trials lost at the boundaries) against the uniform choice:
-    two chains with independent seeds, compared as in
-    `test_new_stream_gives_the_same_steady_state` (20 cycles of burn-in, 160 cycles in 16
-    blocks, two-sample z on Z, bulk Phi and the fraction in mutual pairs, |z| < 2.94 each
-    for 1 % family-wise)."""
+    with mc_block = 500: 2 x 2 tiles of 4 columns, a random shift and colour order every
+    sweep, or every `mc_tile_sweeps` = 10 sweeps (the default), ~1 % of the trials lost
+    at the boundaries) against the uniform choice: two chains with independent seeds,
+    compared as in `test_new_stream_gives_the_same_steady_state` (20 cycles of burn-in,
+    160 cycles in 16 blocks, two-sample z on Z, bulk Phi and the fraction in mutual
+    pairs, |z| < 2.94 each for 1 % family-wise)."""
     burn, cycles, nblocks = 20, 160, 16
     dom = importlib.import_module("sim.engine.domains")
     assert dom.tile_layout(np.array([8, 8, 20]), 1900, 500) == (2, 2)
-    kw = dict(n=2000, side=11.5)
-    tiled = _chain(3, cycles, burn, sim.RestructureParams(mc_block=500), **kw)
-    uniform = _chain(4, cycles, burn, **kw)
-    _assert_same_steady_state(tiled, uniform, cycles, nblocks, ("tiles", "uniform"))
+    pr = sim.RestructureParams(mc_block=500, mc_tile_sweeps=tile_sweeps)
+    tiled = _chain(3, cycles, burn, pr, n=2000, side=11.5)
+    _assert_same_steady_state(
+        tiled, uniform_chain_2000, cycles, nblocks, (f"tiles x{tile_sweeps}", "uniform")
+    )
