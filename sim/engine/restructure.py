@@ -102,8 +102,9 @@ class RestructureParams:
       uniformly at random, on one thread. Larger packings run their trials on
       checkerboard tiles of about `mc_block` spheres (`sim.engine.domains`): every trial
       is still a single-sphere Metropolis move, restricted to its sphere's tile (the
-      tiling shifts at random every sweep, so the chain keeps the Boltzmann law and
-      crosses every boundary), and each sphere gets one trial per sweep in expectation;
+      tiling shifts at random every `mc_tile_sweeps` sweeps, so the chain keeps the
+      Boltzmann law and crosses every boundary), and each sphere gets one trial per
+      sweep in expectation;
       the order of the trials changes and trials leaving their tile are lost
       (`CycleInfo.mc_boundary_rejections`; 0.3 % of them at 10^5 spheres). The tiles of
       one colour run on several threads (`restructure`'s ``threads``) with the same
