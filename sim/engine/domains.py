@@ -5,8 +5,8 @@ section 1; `sim.engine.compression` for the trial itself and its neighbour lists
 
 **Tiles.** The columns of the MC's cell grid (side ``>= 1 + skin``) are cut into
 ``tx x ty`` tiles of whole columns, ``tx`` and ``ty`` each 1 (no boundary in that
-direction) or even, every tile at least `MIN_TILE_CELLS` cells wide, and as close as
-that allows to tiles of ``mc_block`` spheres (`tile_layout`). A tile's colour is the
+direction) or even, every tile at least `MIN_TILE_CELLS` cells wide, and as few as
+give tiles of at most about ``mc_block`` spheres (`tile_layout`). A tile's colour is the
 parity of its two indices, so two tiles of one colour are separated by at least one
 tile of another colour.
 
@@ -94,9 +94,11 @@ MIN_TILE_CELLS = 4
 
 
 def tiles_per_side(ncells: int, want: float) -> int:
-    """Tiles along one side of ``ncells`` cell columns: 1, or an even number of tiles at
-    least `MIN_TILE_CELLS` wide, nearest to tiles ``want`` columns wide."""
-    t = max(1, int(round(ncells / max(want, 1.0))))
+    """Tiles along one side of ``ncells`` cell columns: 1 when ``ncells <= want``, else
+    the fewest even number of tiles at most ``want`` columns wide, fewer where tiles
+    would be narrower than `MIN_TILE_CELLS` (down to 1). Tiles no wider than asked keep
+    a tile's rows within the caches (`tile_layout`)."""
+    t = max(1, math.ceil(ncells / max(want, 1.0) - 1e-9))
     if t == 1:
         return 1
     if t % 2:
@@ -107,8 +109,13 @@ def tiles_per_side(ncells: int, want: float) -> int:
 
 
 def tile_layout(gi: np.ndarray, n_mobile: int, block: int) -> tuple[int, int]:
-    """``(tx, ty)``: the tiles of `tiles_per_side` for tiles of about ``block`` mobile
-    spheres on the grid ``gi``."""
+    """``(tx, ty)``: the tiles of `tiles_per_side` for tiles of at most about ``block``
+    mobile spheres on the grid ``gi`` (the spheres spread evenly over its columns).
+    Rounding the tile count up rather than to the nearest keeps a tile of the default
+    8192 spheres' rows (~250 bytes each) near the size of the caches: at N = 10^4 (15
+    columns a side) it gives 2 x 2 tiles instead of none, and the MC of a cycle took
+    0.52-0.65 s instead of 0.87-1.29 s (1.65 x, median of 8 pairs alternated in one
+    process, 10 sweeps per tiling)."""
     nx, ny = int(gi[0]), int(gi[1])
     per_column = max(n_mobile / (nx * ny), 1e-12)
     want = math.sqrt(block / per_column)

@@ -100,7 +100,7 @@ class RestructureParams:
     - `mc_block`: how the MC picks its trial spheres. With ``N_mobile <= mc_block`` (the
       default 8192 covers the paper's N = 2200), every trial picks a mobile sphere
       uniformly at random, on one thread. Larger packings run their trials on
-      checkerboard tiles of about `mc_block` spheres (`sim.engine.domains`): every trial
+      checkerboard tiles of at most about `mc_block` spheres (`sim.engine.domains`): every trial
       is still a single-sphere Metropolis move, restricted to its sphere's tile (the
       tiling shifts at random every `mc_tile_sweeps` sweeps, so the chain keeps the
       Boltzmann law and crosses every boundary), and each sphere gets one trial per

@@ -67,11 +67,16 @@ def _min_distance(q, side):
 @pytest.mark.parametrize("ncells", range(1, 60))
 def test_tiles_per_side(ncells):
     """One tile, or an even number of tiles at least MIN_TILE_CELLS wide, whatever the
-    requested width; the nearest such count to the request."""
-    for want in (1.0, 3.0, 4.0, 7.5, 13.0, 100.0):
+    requested width; the fewest such count whose tiles are at most the requested width
+    (when MIN_TILE_CELLS allows, else the most it allows)."""
+    for want in (1.0, 3.0, 4.0, 7.5, 13.0, 14.5, 100.0):
         t = dom.tiles_per_side(ncells, want)
         assert t == 1 or (t % 2 == 0 and ncells // t >= dom.MIN_TILE_CELLS), (ncells, want, t)
+        allowed = [1] + [k for k in range(2, ncells + 1, 2) if ncells // k >= dom.MIN_TILE_CELLS]
+        narrow = [k for k in allowed if ncells / k <= want]
+        assert t == (min(narrow) if narrow else max(allowed)), (ncells, want, t)
     assert dom.tiles_per_side(ncells, 10 * ncells) == 1
+    assert dom.tiles_per_side(ncells, ncells) == 1
 
 
 def test_colours_separate_tiles():
@@ -199,13 +204,24 @@ def test_boundary_losses_follow_the_tile_widths():
 
 
 def test_one_tile_is_the_uniform_choice(gas):
-    """A block too large for two tiles per side gives the uniform choice among all
-    spheres, bit for bit (and no boundary)."""
+    """A box too narrow for two tiles per side (7.8 d: 5 columns, and a tile needs 4)
+    gives the uniform choice among all spheres whatever the block, bit for bit (and no
+    boundary); so does a block of all the mobile spheres. With fewer, the 22 x 22
+    columns of the gas are cut into tiles: here 2 x 2, each at most the block."""
     pos, mobile, gi, gf, skin = gas
-    q_uni, o_uni = _run(gas, 1, block=None)
-    q, o = _run(gas, 2, block=mobile.size - 1)
-    assert dom.tile_layout(gi, mobile.size, mobile.size - 1) == (1, 1)
-    assert o == o_uni and o[4] == 0 and np.array_equal(q, q_uni)
+    narrow = pos[(pos[:, 0] < 7.8) & (pos[:, 1] < 7.8)]
+    m = np.arange(len(narrow), dtype=np.int64)
+    gi_n, gf_n = make_grid(7.8, 7.8, 0.0, narrow[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
+    assert int(gi_n[0]) == 5 and dom.tile_layout(gi_n, m.size, 10) == (1, 1)
+    runs = []
+    for block in (None, 10):
+        q = narrow.copy()
+        o = comp.mc_compress(q, m, gi_n, gf_n, 0.1, 0.02, 20, 0, 0.0, 9, skin, block=block)
+        runs.append((q, o))
+    assert runs[0][1] == runs[1][1] and runs[1][1][4] == 0
+    assert np.array_equal(runs[0][0], runs[1][0])
+    assert dom.tile_layout(gi, mobile.size, mobile.size) == (1, 1)
+    assert dom.tile_layout(gi, mobile.size, mobile.size - 1) == (2, 2)
 
 
 def test_tiles_refuse_the_legacy_stream_and_bad_threads(gas):
