@@ -194,9 +194,8 @@ def _extent(cols, a, w):
 @njit(cache=True, _nrt=False)
 def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cells, s, tally):
     """The ``k n_T`` trials of tile T (module docstring; ``k`` the last entry of ``geo``)
-    from its stream ``s``; adds
-    accepted, tried, re-references and trials rejected at the tile boundary to
-    ``tally[T]``. Returns False if a list outgrew its bound."""
+    from its stream ``s``; adds accepted, tried, re-references and trials rejected at
+    the tile boundary to ``tally[T]``. Returns False if a list outgrew its bound."""
     colx, coly, ty, delta, temp, skin, reps = geo
     lx = rcl.gf[0]
     ly = rcl.gf[1]
