@@ -34,15 +34,15 @@ selectable, `GENERATORS`). The chain is the same in law (same proposal, same
 acceptance rule); the numbers differ.
 
 **Tiles.** With more than ``block`` mobile spheres (`sim.RestructureParams.mc_block`,
-default 8192), the trials of a sweep run on checkerboard tiles of about ``block``
-spheres (`sim.engine.domains`): each a single-sphere Metropolis move with the same
+default 8192), the trials of a sweep run on checkerboard tiles of at most about
+``block`` spheres (`sim.engine.domains`): each a single-sphere Metropolis move with the same
 proposal and acceptance, restricted to the sphere's tile, with a random shift of the
 tiling every ``tile_sweeps`` sweeps; the tiles of one colour run on several threads,
 and every tile draws from its own stream, so the result does not depend on the thread
 count. A tile's positions, references and lists stay in cache instead of each trial
 missing it, for ``tile_sweeps`` sweeps per draw of the tiling. With at most ``block``
-mobile spheres (or a box too narrow for two tiles per side) the trial
-sphere is drawn uniformly among all of them, on one thread, from the stage's stream.
+mobile spheres (or a box too narrow for two tiles per side) the trial sphere is drawn
+uniformly among all of them, on one thread, from the stage's stream.
 
 **Memory layout.** Each sphere's position and reference sit in one 64-byte row of a
 work array, and each list row starts with its length, so that a trial touches about one
