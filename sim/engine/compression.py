@@ -223,7 +223,7 @@ def mc_compress(
     the same move distribution and acceptance rule: the chains agree in law.
 
     ``block`` (default: none, whatever the size): with more mobile spheres than that, the
-    trials run on checkerboard tiles of about ``block`` spheres (`sim.engine.domains`;
+    trials run on checkerboard tiles of at most about ``block`` spheres (`sim.engine.domains`;
     xoshiro256** only), ``tile_sweeps`` sweeps per draw of the tiling (each tile's rows
     then serve that many trials per sphere while they are in cache), the tiles of one
     colour on ``threads`` threads: the result does not depend on ``threads``."""

@@ -429,7 +429,7 @@ def mc_compress_tiled(
     list_start: int = MC_LIST_START,
     tile_sweeps: int = 1,
 ) -> tuple[int, int, int, int, int]:
-    """The compression on checkerboard tiles of about ``block`` mobile spheres (module
+    """The compression on checkerboard tiles of at most about ``block`` mobile spheres (module
     docstring; `sim.engine.compression.mc_compress` calls it when `tile_layout` gives
     more than one tile), ``tile_sweeps`` sweeps per tiling (`sim.RestructureParams.
     mc_tile_sweeps`), the tiles of a colour on ``threads`` threads (the result does not

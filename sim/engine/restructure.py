@@ -385,7 +385,7 @@ def _cell_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray) -> np.ndarray:
 
 
 def _tiled_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, per_tile: int) -> np.ndarray:
-    """Permutation sorting the spheres by the MC's tiles of about ``per_tile`` spheres
+    """Permutation sorting the spheres by the MC's tiles of at most about ``per_tile`` spheres
     (`sim.engine.domains.tile_layout`, unshifted), then by cell within a tile: a tile's
     spheres are close in memory (cell order alone makes strips one column wide)."""
     from .domains import _column_tiles, tile_layout
