@@ -259,14 +259,15 @@ def main() -> None:
     ap.add_argument("--chain", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=1, help=argparse.SUPPRESS)
     args = ap.parse_args()
-    knobs = {"mc_block": args.mc_block, "mc_tile_sweeps": args.mc_tile_sweeps}
+    # the RestructureParams fields set by flags (--mc-block -> mc_block), passed on as
+    # the same flags to each size's process
+    knobs = {k: getattr(args, k) for k in ("mc_block", "mc_tile_sweeps")}
+    knobs = {k: v for k, v in knobs.items() if v is not None}
     try:
-        params = sim.RestructureParams(**{k: v for k, v in knobs.items() if v is not None})
+        params = sim.RestructureParams(**knobs)
     except ValueError as e:
         ap.error(str(e))
-    passed = []  # the same knobs for each size's process
-    for flag, v in (("--mc-block", args.mc_block), ("--mc-tile-sweeps", args.mc_tile_sweeps)):
-        passed += [] if v is None else [flag, str(v)]
+    passed = [a for k, v in knobs.items() for a in ("--" + k.replace("_", "-"), str(v))]
     comp = importlib.import_module("sim.engine.compression")
     if args.mc_generator is not None:
         if args.mc_generator not in comp.GENERATORS:

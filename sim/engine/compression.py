@@ -35,9 +35,9 @@ acceptance rule); the numbers differ.
 
 **Tiles.** With more than ``block`` mobile spheres (`sim.RestructureParams.mc_block`,
 default 8192), the trials of a sweep run on checkerboard tiles of at most about
-``block`` spheres (`sim.engine.domains`): each a single-sphere Metropolis move with the same
-proposal and acceptance, restricted to the sphere's tile, with a random shift of the
-tiling every ``tile_sweeps`` sweeps; the tiles of one colour run on several threads,
+``block`` spheres (`sim.engine.domains`): each a single-sphere Metropolis move with the
+same proposal and acceptance, restricted to the sphere's tile, with a random shift of
+the tiling every ``tile_sweeps`` sweeps; the tiles of one colour run on several threads,
 and every tile draws from its own stream, so the result does not depend on the thread
 count. A tile's positions, references and lists stay in cache instead of each trial
 missing it, for ``tile_sweeps`` sweeps per draw of the tiling. With at most ``block``
@@ -189,6 +189,13 @@ def _grown(nbl, n, bound):
     return np.empty((n, min(2 * cap + 1, bound) + 1), dtype=np.int32)
 
 
+def _require_count(name: str, value: object) -> None:
+    """Refuse, naming it, an argument of `mc_compress` that is not an integer >= 1."""
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1
+    if not ok:
+        raise ValueError(f"mc_compress: {name} must be an integer >= 1, got {value!r}")
+
+
 def mc_compress(
     pos: np.ndarray,
     mobile: np.ndarray,
@@ -223,10 +230,11 @@ def mc_compress(
     the same move distribution and acceptance rule: the chains agree in law.
 
     ``block`` (default: none, whatever the size): with more mobile spheres than that, the
-    trials run on checkerboard tiles of at most about ``block`` spheres (`sim.engine.domains`;
-    xoshiro256** only), ``tile_sweeps`` sweeps per draw of the tiling (each tile's rows
-    then serve that many trials per sphere while they are in cache), the tiles of one
-    colour on ``threads`` threads: the result does not depend on ``threads``."""
+    trials run on checkerboard tiles of at most about ``block`` spheres
+    (`sim.engine.domains`; xoshiro256** only), ``tile_sweeps`` sweeps per draw of the
+    tiling (default 1 here; `sim.RestructureParams.mc_tile_sweeps` is what
+    `sim.restructure` passes), the tiles of one colour on ``threads`` threads: the result
+    does not depend on ``threads``."""
     gen = MC_GENERATOR if generator is None else generator
     if gen not in GENERATORS:
         raise ValueError(f"mc_compress: generator must be one of {GENERATORS}, got {gen!r}")
@@ -234,12 +242,10 @@ def mc_compress(
         raise ValueError("mc_compress: at most 2^32 - 1 mobile spheres")
     legacy = gen == "mt19937"
     nm = int(mobile.shape[0])
-    if block is not None and (isinstance(block, bool) or int(block) != block or block < 1):
-        raise ValueError(f"mc_compress: block must be an integer >= 1, got {block!r}")
-    if isinstance(threads, bool) or int(threads) != threads or threads < 1:
-        raise ValueError(f"mc_compress: threads must be an integer >= 1, got {threads!r}")
-    if isinstance(tile_sweeps, bool) or int(tile_sweeps) != tile_sweeps or tile_sweeps < 1:
-        raise ValueError(f"mc_compress: tile_sweeps must be an integer >= 1, got {tile_sweeps!r}")
+    if block is not None:
+        _require_count("block", block)
+    _require_count("threads", threads)
+    _require_count("tile_sweeps", tile_sweeps)
     from .domains import mc_compress_tiled, tile_layout  # (domains builds on this module)
 
     if block is not None and nm > block and tile_layout(gi, nm, int(block)) != (1, 1):

@@ -6,9 +6,9 @@ section 1; `sim.engine.compression` for the trial itself and its neighbour lists
 **Tiles.** The columns of the MC's cell grid (side ``>= 1 + skin``) are cut into
 ``tx x ty`` tiles of whole columns, ``tx`` and ``ty`` each 1 (no boundary in that
 direction) or even, every tile at least `MIN_TILE_CELLS` cells wide, and as few as
-give tiles of at most about ``mc_block`` spheres (`tile_layout`). A tile's colour is the
-parity of its two indices, so two tiles of one colour are separated by at least one
-tile of another colour.
+give tiles of at most about ``mc_block`` spheres (`tile_layout`). A tile's colour is
+the parity of its two indices, so two tiles of one colour are separated by at least
+one tile of another colour.
 
 **A tiling, and its sweeps.** A random shift of the tiling by whole cells (``0 <= sx
 < nx``, ``0 <= sy < ny``) and a random order of the colours are drawn from the stage's
@@ -429,14 +429,13 @@ def mc_compress_tiled(
     list_start: int = MC_LIST_START,
     tile_sweeps: int = 1,
 ) -> tuple[int, int, int, int, int]:
-    """The compression on checkerboard tiles of at most about ``block`` mobile spheres (module
-    docstring; `sim.engine.compression.mc_compress` calls it when `tile_layout` gives
-    more than one tile), ``tile_sweeps`` sweeps per tiling (`sim.RestructureParams.
-    mc_tile_sweeps`), the tiles of a colour on ``threads`` threads (the result does not
-    depend on it). Returns ``(accepted, tried, sweeps_done, rereferences, boundary)``, the last
-    the trials rejected for leaving their tile; ``accepted = -1`` if a list outgrew its
-    bound (only possible with overlapping spheres). Lists start with ``list_start``
-    entries."""
+    """The compression on checkerboard tiles of at most about ``block`` mobile spheres
+    (module docstring; `sim.engine.compression.mc_compress` validates the arguments and
+    calls it when `tile_layout` gives more than one tile), ``tile_sweeps`` sweeps per
+    tiling, the tiles of a colour on ``threads`` threads (the result does not depend on
+    it). Returns ``(accepted, tried, sweeps_done, rereferences, boundary)``, the last the
+    trials rejected for leaving their tile; ``accepted = -1`` if a list outgrew its bound
+    (only possible with overlapping spheres). Lists start with ``list_start`` entries."""
     import numba
 
     tx, ty = tile_layout(gi, int(mobile.shape[0]), block)

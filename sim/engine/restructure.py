@@ -100,22 +100,20 @@ class RestructureParams:
     - `mc_block`: how the MC picks its trial spheres. With ``N_mobile <= mc_block`` (the
       default 8192 covers the paper's N = 2200), every trial picks a mobile sphere
       uniformly at random, on one thread. Larger packings run their trials on
-      checkerboard tiles of at most about `mc_block` spheres (`sim.engine.domains`): every trial
-      is still a single-sphere Metropolis move, restricted to its sphere's tile (the
-      tiling shifts at random every `mc_tile_sweeps` sweeps, so the chain keeps the
-      Boltzmann law and crosses every boundary), and each sphere gets one trial per
-      sweep in expectation;
-      the order of the trials changes and trials leaving their tile are lost
-      (`CycleInfo.mc_boundary_rejections`; 0.3 % of them at 10^5 spheres). The tiles of
-      one colour run on several threads (`restructure`'s ``threads``) with the same
-      result whatever their number. A tile's working set stays in cache.
+      checkerboard tiles of at most about `mc_block` spheres (`sim.engine.domains`):
+      every trial is still a single-sphere Metropolis move, restricted to its sphere's
+      tile (the tiling shifts at random every `mc_tile_sweeps` sweeps, so the chain
+      keeps the Boltzmann law and crosses every boundary), and each sphere gets one
+      trial per sweep in expectation; the order of the trials changes and trials
+      leaving their tile are lost (`CycleInfo.mc_boundary_rejections`; 0.2-0.3 % of
+      them at 10^5 spheres). The tiles of one colour run on several threads
+      (`restructure`'s ``threads``) with the same result whatever their number.
     - `mc_tile_sweeps`: sweeps per draw of the tiling (``>= 1``; only with tiles). Each
       tile runs this many sweeps' worth of trials before the next tile, so the rows it
-      loads serve that many trials per sphere while they are in cache: at N = 10^5 the
-      default 10 halves the MC's time against 1 (1.95 s against 3.65 s a cycle). The
-      tiling is redrawn every `mc_tile_sweeps` sweeps; the chain keeps the Boltzmann law
-      and the steady state (tests/sim/engine/test_mc_stream.py). Packings of at most
-      `mc_block` mobile spheres do not use it.
+      loads serve that many trials per sphere while they are in cache (the default 10
+      about halves the MC's time at N = 10^5; `sim.engine.domains`). The chain keeps the
+      Boltzmann law and the steady state (tests/sim/engine/test_mc_stream.py). Packings
+      of at most `mc_block` mobile spheres do not use it.
     - `drop_step`: largest move of one sphere in one round of the drop and roll
       (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
       barely depend on it (ALGORITHMS.md section 5). Capped at
@@ -385,9 +383,9 @@ def _cell_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray) -> np.ndarray:
 
 
 def _tiled_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, per_tile: int) -> np.ndarray:
-    """Permutation sorting the spheres by the MC's tiles of at most about ``per_tile`` spheres
-    (`sim.engine.domains.tile_layout`, unshifted), then by cell within a tile: a tile's
-    spheres are close in memory (cell order alone makes strips one column wide)."""
+    """Permutation sorting the spheres by the MC's tiles of at most about ``per_tile``
+    spheres (`sim.engine.domains.tile_layout`, unshifted), then by cell within a tile: a
+    tile's spheres are close in memory (cell order alone makes strips one column wide)."""
     from .domains import _column_tiles, tile_layout
 
     tx, ty = tile_layout(gi, len(pos), per_tile)
