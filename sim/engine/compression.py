@@ -3,9 +3,10 @@
 ``sweeps`` sweeps of ``N_mobile`` trial moves each (sphere chosen at random); a trial
 displaces the sphere uniformly in a cube of side ``delta``, is rejected below the floor
 (centre under 1/2), then by the Metropolis test ``u < exp(-dz / T)`` for ``dz > 0``
-(cheap, before any geometry), then on overlap with any sphere; accepted trials move the
-sphere. Optional early stop: after each window of sweeps, stop if the mean mobile
-height fell by less than ``tol``.
+(cheap, before any geometry; `metropolis_rejects` settles most of them by polynomial
+bounds on ``exp``, with the decision of ``exp`` itself), then on overlap with any
+sphere; accepted trials move the sphere. Optional early stop: after each window of
+sweeps, stop if the mean mobile height fell by less than ``tol``.
 
 **Neighbour lists.** The overlap test scans a list of neighbours per mobile sphere,
 kept with per-sphere reference positions ``ref`` and the invariant: two spheres whose
@@ -294,6 +295,22 @@ def _place(i, x, y, z, W):
     W[i, _X + 2] = z
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def metropolis_rejects(u, x):
+    """Whether the uniform ``u`` rejects a rise of ``x = dz / T > 0``: ``u >=
+    exp(-x)``, decided by bounds where they settle it (``exp(-x) >= 1 - x + x^2/2 -
+    x^3/6`` and ``exp(x) >= 1 + x + x^2/2``, each with a margin of 1e-14 that covers the
+    rounding of both sides) and by ``exp`` in the band between: the same decision as
+    ``u >= math.exp(-x)`` for every ``u`` and ``x``. For the rises of the default MC
+    (``x`` uniform in (0, 2.5]: delta = 0.1, T = 0.02) ``exp`` is evaluated for 11 % of
+    them; the MC of a 2200-sphere cycle takes 3-4 % less time."""
+    if u < 1.0 - x * (1.0 - x * (0.5 - x * (1.0 / 6.0))) - 1e-14:
+        return False
+    if u * (1.0 + x * (1.0 + 0.5 * x)) >= 1.0 + 1e-14:
+        return True
+    return u >= math.exp(-x)
+
+
 #: Outcomes of `_try_move`.
 REJECTED = 0
 ACCEPTED = 1
@@ -456,7 +473,7 @@ def _mc_kernel(
             if dz > 0.0:
                 if not legacy:
                     u = uniform(state)
-                if u >= math.exp(-dz / temp):
+                if metropolis_rejects(u, dz / temp):
                     continue
             x = wrap_coord(W[i, _X] + dx, lx)
             y = wrap_coord(W[i, _X + 1] + dy, ly)

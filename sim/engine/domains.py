@@ -75,6 +75,7 @@ from .compression import (
     _try_move,
     list_capacity,
     mean_height,
+    metropolis_rejects,
     work_arrays,
 )
 from .streams import below, stream_state, uniform
@@ -220,7 +221,7 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cel
         z = W[i, _X + 2] + dz
         if z < 0.5:
             continue
-        if dz > 0.0 and uniform(s) >= math.exp(-dz / temp):
+        if dz > 0.0 and metropolis_rejects(uniform(s), dz / temp):
             continue
         x = wrap_coord(W[i, _X] + dx, lx)
         y = wrap_coord(W[i, _X + 1] + dy, ly)
@@ -454,9 +455,7 @@ def mc_compress_tiled(
             # from the same positions and streams, with lists twice as long (the same
             # result: the lists decide which pairs are tested, never the outcome)
             args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, master.copy())
-            out = _tiled_kernel(
-                *args, states.copy(), skin, tx, ty, parallel, capacity, tile_sweeps
-            )
+            out = _tiled_kernel(*args, states.copy(), skin, tx, ty, parallel, capacity, tile_sweeps)
             if out[0] != -2:
                 return out
             capacity = 2 * capacity + 1

@@ -148,3 +148,35 @@ def test_rereferences_keep_the_lists_exact(dilated):
         got = set(nbl[i, 1 : nbl[i, 0] + 1].tolist())
         assert got == set(np.flatnonzero(near[i]).tolist()), i
         assert all(i in set(nbl[j, 1 : nbl[j, 0] + 1].tolist()) for j in got if is_mobile[j])
+
+
+def test_metropolis_bounds_decide_as_exp():
+    """`metropolis_rejects(u, x)` takes the decision ``u >= exp(-x)`` by polynomial bounds
+    where they settle it: it must agree with ``math.exp`` everywhere, above all at the
+    threshold itself, where a bound that is wrong by a few ulp (or a wrong coefficient,
+    which makes a bound cross ``exp(-x)``) flips the decision. Checked on the rises of
+    the MC (x = dz / T up to 2.5 at T = 0.02, delta = 0.1) and beyond (tiny and huge x),
+    with u random, u = exp(-x) exactly and its neighbouring floats on both sides, and
+    u = 0."""
+    import math
+
+    rng = np.random.default_rng(11)
+    xs = np.concatenate(
+        [
+            rng.uniform(0.0, 2.5, 20000),
+            10.0 ** rng.uniform(-17, 0, 5000),
+            10.0 ** rng.uniform(0, 3, 2000),
+            [5e-324, 1e-300, 1e-16, 1e-8, 1.0, 2.5, 745.0, 800.0, 1e300],
+        ]
+    )
+    checked = 0
+    for x in xs:
+        e = math.exp(-x)
+        us = [rng.uniform(), e, np.nextafter(e, 0.0), np.nextafter(e, 1.0), 0.0]
+        us += [np.nextafter(us[2], 0.0), np.nextafter(us[3], 1.0)]
+        for u in us:
+            if u >= 1.0:
+                continue
+            assert comp.metropolis_rejects(float(u), float(x)) == (u >= e), (u, x)
+            checked += 1
+    assert checked > 150000
