@@ -17,9 +17,11 @@ runs its tiles on K threads (`sim.engine.domains`; the same result), and its MC 
 per wall second.
 
 Run: ``python benchmarks/bench_sim.py [--quick] [--sizes 500,2200] [--cycles K]
-[--mc-block K] [--mc-tile-sweeps K] [--parallel]`` (``--parallel``: two N = 2200 chains
-at once, one per core, against one alone: the aggregate throughput of chains in
-parallel).
+[--mc-block K] [--mc-tile-sweeps K] [--parallel] [--interleave K]`` (``--parallel``: two
+N = 2200 chains at once, one per core, against one alone: the aggregate throughput of
+chains in parallel; ``--interleave K``: K more cycles per size, each right after a
+baseline pass, and the median and range of their K ratios, which a host whose load
+drifts between the cycles and the baseline measured after them does not bias).
 """
 
 from __future__ import annotations
@@ -119,7 +121,12 @@ def mc_throughput(
 
 
 def bench(
-    n: int, cycles: int, params: sim.RestructureParams, seed: int = 0, threads: int = 1
+    n: int,
+    cycles: int,
+    params: sim.RestructureParams,
+    seed: int = 0,
+    threads: int = 1,
+    interleave: int = 0,
 ) -> dict:
     side = 10.0 * math.sqrt(n / 2200.0)
     t0 = time.perf_counter()
@@ -162,6 +169,16 @@ def bench(
     # peak memory of the simulation, before the baseline's N^2 arrays
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     tb, tb_cpu = baseline()
+    # cycles alternated with the baseline: a ratio per pair, which a change of the host's
+    # load between the cycles above and the baseline after them does not bias
+    pairs = []
+    for c in range(interleave):
+        tb_c, tb_c_cpu = baseline(repeats=3)
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        p = sim.restructure(p, params, seed=[seed, cycles + 1 + c], threads=threads)
+        wall = time.perf_counter() - t0
+        pairs.append((wall / tb_c, (time.process_time() - c0) / tb_c_cpu))
     return dict(
         n=n,
         side=side,
@@ -183,6 +200,7 @@ def bench(
         mc_rate_deposit_uniform=rate_dep_uni,
         peak_bytes=peak,
         boundary_fraction=boundary / max(mc_tried, 1),
+        interleaved=pairs,
     )
 
 
@@ -255,10 +273,20 @@ def main() -> None:
         default=1,
         help="threads of the MC's tiles (N_mobile > mc_block; default 1)",
     )
+    ap.add_argument(
+        "--interleave",
+        type=int,
+        default=0,
+        help="after the cycles, K more cycles each right after a baseline (best of 3): "
+        "the median and range of the K ratios cycle / b, robust to a host whose load "
+        "changes between the cycles and the baseline (default 0: none)",
+    )
     ap.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--chain", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=1, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.interleave < 0:
+        ap.error(f"--interleave must be >= 0, got {args.interleave}")
     # the RestructureParams fields set by flags (--mc-block -> mc_block), passed on as
     # the same flags to each size's process
     knobs = {k: getattr(args, k) for k in ("mc_block", "mc_tile_sweeps")}
@@ -274,7 +302,8 @@ def main() -> None:
             ap.error(f"--mc-generator must be one of {comp.GENERATORS}")
         comp.MC_GENERATOR = args.mc_generator
     if args.one is not None:
-        print(json.dumps(bench(args.one, args.cycles, params, threads=args.threads)))
+        out = bench(args.one, args.cycles, params, threads=args.threads, interleave=args.interleave)
+        print(json.dumps(out))
         return
     if args.chain is not None:
         print(json.dumps(cycles_only(args.chain, args.cycles, params, args.seed)))
@@ -301,7 +330,7 @@ def main() -> None:
             [sys.executable, __file__, "--one", str(n), "--cycles", str(cycles)]
             + ([] if args.mc_generator is None else ["--mc-generator", args.mc_generator])
             + passed
-            + ["--threads", str(args.threads)],
+            + ["--threads", str(args.threads), "--interleave", str(args.interleave)],
             check=True,
             capture_output=True,
             text=True,
@@ -326,6 +355,14 @@ def main() -> None:
             f"no tiles; the same figure when N <= mc_block = {params.mc_block}); MC "
             f"trials lost at tile boundaries {100 * r['boundary_fraction']:.2f} %"
         )
+        if r["interleaved"]:
+            q = np.array(r["interleaved"])
+            w, c = q[:, 0], q[:, 1]
+            print(
+                f"N = {r['n']}: {len(q)} cycles each right after a baseline (best of 3): "
+                f"cycle / b median {np.median(w):.2f} (range {w.min():.2f}-{w.max():.2f}), "
+                f"CPU {np.median(c):.2f} ({c.min():.2f}-{c.max():.2f})"
+            )
     if args.parallel:
         one, two = parallel_chains(2200, max(10, 5 * cycles), passed)
         print(
