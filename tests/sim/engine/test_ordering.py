@@ -8,11 +8,14 @@ from sim.engine.ordering import height_order, order_workspace
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 7, 300, 2200, 20000])
-@pytest.mark.parametrize("kind", ["uniform", "ties", "lattice", "narrow"])
+@pytest.mark.parametrize("kind", ["uniform", "ties", "lattice", "narrow", "near pairs"])
 def test_height_order_is_the_stable_argsort(n, kind):
     """Heights spread over 0.5-40 d (every exponent byte differs), a few repeated values
-    (ties kept in input order), heights on a 0.05 d lattice, and heights within 1e-12 of
-    each other (only the lowest mantissa bytes differ)."""
+    (ties kept in input order), heights on a 0.05 d lattice, heights within 1e-12 of
+    each other (only the lowest mantissa bytes differ: beyond a few keys, the insertion
+    sort's budget is exceeded and the full radix sort takes over), and heights of which
+    a fifth lie within 1e-9 d above or below another one (the same upper 32 bits, so
+    that the insertion sort orders them)."""
     rng = np.random.default_rng(n + len(kind))
     if kind == "uniform":
         k = rng.uniform(0.5, 40.0, n)
@@ -20,8 +23,12 @@ def test_height_order_is_the_stable_argsort(n, kind):
         k = rng.choice(rng.uniform(0.5, 3.0, 5), n)
     elif kind == "lattice":
         k = 0.5 + 0.05 * rng.integers(0, 50, n)
-    else:
+    elif kind == "narrow":
         k = 7.25 + 1e-12 * rng.integers(0, 1000, n)
+    else:
+        k = rng.uniform(0.5, 40.0, n)
+        twin = rng.random(n) < 0.2
+        k[twin] = k[rng.integers(0, n, twin.sum())] + rng.uniform(-1e-9, 1e-9, twin.sum())
     buf = np.full(max(n, 1) + 3, np.nan)  # only keys[:n] are read
     buf[:n] = k
     order = height_order(buf, n, *order_workspace(max(n, 1) + 3))
