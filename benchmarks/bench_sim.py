@@ -17,11 +17,12 @@ runs its tiles on K threads (`sim.engine.domains`; the same result), and its MC 
 per wall second.
 
 Run: ``python benchmarks/bench_sim.py [--quick] [--sizes 500,2200] [--cycles K]
-[--mc-block K] [--mc-tile-sweeps K] [--parallel] [--interleave K]`` (``--parallel``: two
-N = 2200 chains at once, one per core, against one alone: the aggregate throughput of
-chains in parallel; ``--interleave K``: K more cycles per size, each right after a
-baseline pass, and the median and range of their K ratios, which a host whose load
-drifts between the cycles and the baseline measured after them does not bias).
+[--mc-block K] [--mc-tile-sweeps K] [--mc-tile-size K] [--parallel] [--interleave K]``
+(``--parallel``: two N = 2200 chains at once, one per core, against one alone: the
+aggregate throughput of chains in parallel; ``--interleave K``: K more cycles per
+size, each right after a baseline pass, and the median and range of their K ratios,
+which a host whose load drifts between the cycles and the baseline measured after them
+does not bias).
 """
 
 from __future__ import annotations
@@ -84,7 +85,9 @@ def mc_throughput(
     skin = min(comp.MC_SKIN, min(p.lx, p.ly) / 3.0 - 1.0 - 1e-6)
     gi, gf = make_grid(p.lx, p.ly, pos[:, 2].min() - 0.5, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
     nm = mobile.size  # the order `sim.restructure` runs the MC in
-    perm = restructure_module.mc_order(pos, gi, gf, nm, nm if block is None else block)
+    perm = restructure_module.mc_order(
+        pos, gi, gf, nm, nm if block is None else block, params.mc_tile_size
+    )
     inv = np.empty_like(perm)
     inv[perm] = np.arange(perm.size)
     pos = pos[perm]
@@ -107,6 +110,7 @@ def mc_throughput(
             block=block,
             threads=threads,
             tile_sweeps=params.mc_tile_sweeps,
+            tile_size=params.mc_tile_size,
         )
 
     run(pos.copy(), 1)  # compile / cache load
@@ -263,6 +267,13 @@ def main() -> None:
         "tiling; default 10; only for N_mobile > mc_block)",
     )
     ap.add_argument(
+        "--mc-tile-size",
+        type=int,
+        default=None,
+        help="RestructureParams.mc_tile_size of the cycles (the MC's tiles hold at most "
+        "about min(mc_block, this) spheres; default 1024; only for N_mobile > mc_block)",
+    )
+    ap.add_argument(
         "--parallel",
         action="store_true",
         help="also measure two N = 2200 chains run at once (both cores) against one alone",
@@ -289,7 +300,7 @@ def main() -> None:
         ap.error(f"--interleave must be >= 0, got {args.interleave}")
     # the RestructureParams fields set by flags (--mc-block -> mc_block), passed on as
     # the same flags to each size's process
-    knobs = {k: getattr(args, k) for k in ("mc_block", "mc_tile_sweeps")}
+    knobs = {k: getattr(args, k) for k in ("mc_block", "mc_tile_sweeps", "mc_tile_size")}
     knobs = {k: v for k, v in knobs.items() if v is not None}
     try:
         params = sim.RestructureParams(**knobs)

@@ -36,7 +36,8 @@ acceptance rule); the numbers differ.
 
 **Tiles.** With more than ``block`` mobile spheres (`sim.RestructureParams.mc_block`,
 default 8192), the trials of a sweep run on checkerboard tiles of at most about
-``block`` spheres (`sim.engine.domains`): each a single-sphere Metropolis move with the
+``min(block, tile_size)`` spheres (`sim.RestructureParams.mc_tile_size`, default 1024;
+`sim.engine.domains`): each a single-sphere Metropolis move with the
 same proposal and acceptance, restricted to the sphere's tile, with a random shift of
 the tiling every ``tile_sweeps`` sweeps; the tiles of one colour run on several threads,
 and every tile draws from its own stream, so the result does not depend on the thread
@@ -215,6 +216,7 @@ def mc_compress(
     block: int | None = None,
     threads: int = 1,
     tile_sweeps: int = 1,
+    tile_size: int | None = None,
 ) -> tuple[int, int, int, int, int]:
     """The Metropolis compression (module docstring) on the grid ``(gi, gf)`` (cell
     sides ``>= 1 + skin``; lists of initial capacity ``list_start``). Moves ``pos`` in
@@ -231,8 +233,9 @@ def mc_compress(
     the same move distribution and acceptance rule: the chains agree in law.
 
     ``block`` (default: none, whatever the size): with more mobile spheres than that, the
-    trials run on checkerboard tiles of at most about ``block`` spheres
-    (`sim.engine.domains`; xoshiro256** only), ``tile_sweeps`` sweeps per draw of the
+    trials run on checkerboard tiles of at most about ``block`` spheres, or
+    ``min(block, tile_size)`` (`sim.RestructureParams.mc_tile_size`) when ``tile_size``
+    is given (`sim.engine.domains`; xoshiro256** only), ``tile_sweeps`` sweeps per draw of the
     tiling (default 1 here; `sim.RestructureParams.mc_tile_sweeps` is what
     `sim.restructure` passes), the tiles of one colour on ``threads`` threads: the result
     does not depend on ``threads``."""
@@ -247,16 +250,21 @@ def mc_compress(
         _require_count("block", block)
     _require_count("threads", threads)
     _require_count("tile_sweeps", tile_sweeps)
+    if tile_size is not None:
+        _require_count("tile_size", tile_size)
     from .domains import mc_compress_tiled, tile_layout  # (domains builds on this module)
 
-    if block is not None and nm > block and tile_layout(gi, nm, int(block)) != (1, 1):
+    per_tile = None
+    if block is not None:
+        per_tile = int(block) if tile_size is None else min(int(block), int(tile_size))
+    if block is not None and nm > block and tile_layout(gi, nm, per_tile) != (1, 1):
         if legacy:
             raise ValueError(
                 "mc_compress: the tiles (more mobile spheres than block) draw from "
                 "xoshiro256** streams only; generator 'mt19937' needs block=None"
             )
         args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin)
-        return mc_compress_tiled(*args, int(block), int(threads), list_start, tile_sweeps)
+        return mc_compress_tiled(*args, per_tile, int(threads), list_start, tile_sweeps)
     state = stream_state(0 if legacy else seed)
     args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, state, legacy)
     return (*_mc_kernel(*args, skin, list_start), 0)

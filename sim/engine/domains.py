@@ -6,7 +6,8 @@ section 1; `sim.engine.compression` for the trial itself and its neighbour lists
 **Tiles.** The columns of the MC's cell grid (side ``>= 1 + skin``) are cut into
 ``tx x ty`` tiles of whole columns, ``tx`` and ``ty`` each 1 (no boundary in that
 direction) or even, every tile at least `MIN_TILE_CELLS` cells wide, and as few as
-give tiles of at most about ``mc_block`` spheres (`tile_layout`). A tile's colour is
+give tiles of at most about ``min(mc_block, mc_tile_size)`` spheres (`tile_layout`;
+`sim.RestructureParams.mc_tile_size`, default 1024). A tile's colour is
 the parity of its two indices, so two tiles of one colour are separated by at least
 one tile of another colour.
 
@@ -22,8 +23,9 @@ drawn. A trial that would take the sphere out of its tile is rejected (counted:
 tiling of the stage, and of each early-stop window, is cut short so that the stage runs
 exactly its sweeps and tests its early stop where the uniform choice would.
 
-**Why k sweeps per tiling.** A tile's positions, references and lists (~250 bytes a
-sphere, ~2 MB for 8192 spheres) stay in the caches while its trials run, but with one
+**Why k sweeps per tiling, and small tiles.** A tile's positions, references and lists
+(~250 bytes a sphere: ~0.25 MB for 1024 spheres, within a core's own second-level cache,
+~2 MB for 8192) stay in the caches while its trials run, but with one
 sweep per tiling each sphere gets one trial in expectation before the tile is left, so
 every sweep loads the tile's rows afresh from memory (at N = 10^5 a trial then costs
 ~170-270 ns, against ~50-110 ns when the packing fits in the caches). With ``k = 10``
@@ -31,7 +33,10 @@ the rows loaded serve ten trials each: the MC of a 10^5-sphere cycle took 1.95 s
 of 3.65 s (one thread, the same seeds). What changes: the tiling is redrawn every ``k``
 sweeps instead of every sweep (30 tilings in the 300 sweeps of a default cycle); a
 sphere moves ~``sqrt(k) delta / 3`` laterally in ``k`` sweeps, far less than a tile
-(~17 d), so the trials lost at the boundaries stay ~0.2 %.
+(~7-17 d), so the trials lost at the boundaries stay ~0.2-0.5 %. Tiles of ~1024 spheres
+(10 x 10 at 10^5) instead of ~8192 (4 x 4) made that MC 1.3 x faster on one thread and
+1.7 x on two (when two 2 MB tiles share the third-level cache, two threads were slower
+than one), for 0.5 % of trials lost instead of 0.2 %.
 
 **Why the chain is valid.** For a given tiling, each tile gets ``k n_T`` applications
 of a single-sphere Metropolis kernel with a symmetric proposal restricted to that
@@ -40,8 +45,9 @@ application preserves the Boltzmann law of gravity among hard spheres, and so do
 their product over tiles and colours. The tiling is drawn independently of the state
 (every ``k`` sweeps), and its random shift lets every cell face be crossed
 (ergodicity). What differs from a uniform choice among all spheres: the order of the
-trials, and the trials lost at tile boundaries (about ``2 E|dx| / L`` of them,
-``E|dx| = delta / 4``: 0.3 % for tiles of 17.5 d at ``delta = 0.1``).
+trials, and the trials lost at tile boundaries (about ``2 E|dx| / L`` of those that
+pass the floor and Metropolis tests, ``E|dx| = delta / 4``: 0.3 % for tiles of 17.5 d,
+0.7 % for 6.7 d at ``delta = 0.1``; 0.2 % and 0.5 % of all trials at 10^5).
 
 **Threads.** The tiles of one colour never touch the same data: a trial of a sphere in
 tile T reads positions within ``1 + 2 skin`` of T, the cell lists within one cell of T

@@ -100,7 +100,8 @@ class RestructureParams:
     - `mc_block`: how the MC picks its trial spheres. With ``N_mobile <= mc_block`` (the
       default 8192 covers the paper's N = 2200), every trial picks a mobile sphere
       uniformly at random, on one thread. Larger packings run their trials on
-      checkerboard tiles of at most about `mc_block` spheres (`sim.engine.domains`):
+      checkerboard tiles of at most about ``min(mc_block, mc_tile_size)`` spheres
+      (`sim.engine.domains`):
       every trial is still a single-sphere Metropolis move, restricted to its sphere's
       tile (the tiling shifts at random every `mc_tile_sweeps` sweeps, so the chain
       keeps the Boltzmann law and crosses every boundary), and each sphere gets one
@@ -114,6 +115,12 @@ class RestructureParams:
       about halves the MC's time at N = 10^5; `sim.engine.domains`). The chain keeps the
       Boltzmann law and the steady state (tests/sim/engine/test_mc_stream.py). Packings
       of at most `mc_block` mobile spheres do not use it.
+    - `mc_tile_size`: the MC's tiles hold at most about ``min(mc_block, mc_tile_size)``
+      spheres (``>= 1``; only with tiles). A tile's rows (~250 bytes a sphere) then stay
+      in a core's own cache while its trials run: at N = 10^5, tiles of ~1024 spheres
+      (10 x 10 tiles) made the MC 1.3 x faster on one thread and 1.7 x on two than tiles
+      of ~8192 (4 x 4), for 0.5 % of trials lost at tile boundaries instead of 0.2 %.
+      Packings of at most `mc_block` mobile spheres do not use it.
     - `drop_step`: largest move of one sphere in one round of the drop and roll
       (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
       barely depend on it (ALGORITHMS.md section 5). Capped at
@@ -148,6 +155,7 @@ class RestructureParams:
     mc_stop_tol: float = 1e-4
     mc_block: int = 8192
     mc_tile_sweeps: int = 10
+    mc_tile_size: int = 1024
     drop_step: float = 0.05
     contact_tol: float = 1e-6
     max_rounds: int = 20000
@@ -187,6 +195,7 @@ class RestructureParams:
         num("mc_stop_tol", 0.0, False)
         integer("mc_block", 1)
         integer("mc_tile_sweeps", 1)
+        integer("mc_tile_size", 1)
         num("drop_step", 0.0, True)
         num("contact_tol", 0.0, False)
         integer("max_rounds", 1)
@@ -395,14 +404,20 @@ def _tiled_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, per_tile: int)
 
 
 def mc_order(
-    pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, n_mobile: int, block: int
+    pos: np.ndarray,
+    gi: np.ndarray,
+    gf: np.ndarray,
+    n_mobile: int,
+    block: int,
+    tile_size: int | None = None,
 ) -> np.ndarray:
     """The order the MC compression runs its spheres in (neighbours close in memory):
     by cell (`_cell_order`), or, when its trials run on tiles (``n_mobile > block``,
-    `RestructureParams.mc_block`), by tile (`_tiled_order`). The result does not depend
-    on it."""
+    `RestructureParams.mc_block`), by its tiles of at most about ``min(block,
+    tile_size)`` spheres (`_tiled_order`; ``tile_size`` None: ``block``). The result
+    does not depend on it."""
     if n_mobile > block:
-        return _tiled_order(pos, gi, gf, block)
+        return _tiled_order(pos, gi, gf, block if tile_size is None else min(block, tile_size))
     return _cell_order(pos, gi, gf)
 
 
@@ -519,7 +534,7 @@ def restructure(
         gi_mc, gf_mc = make_grid(lx, ly, zmin, zmc, 1.0 + skin + 1e-9)
         # the MC runs on the spheres sorted by cell (neighbours close in memory); the
         # same physical sphere is drawn for each trial, so the result is unchanged
-        perm = mc_order(pos, gi_mc, gf_mc, mobile.size, params.mc_block)
+        perm = mc_order(pos, gi_mc, gf_mc, mobile.size, params.mc_block, params.mc_tile_size)
         inv = np.empty_like(perm)
         inv[perm] = np.arange(perm.size)
         pos_mc = pos[perm]
@@ -538,6 +553,7 @@ def restructure(
             block=params.mc_block,
             threads=n_threads,
             tile_sweeps=params.mc_tile_sweeps,
+            tile_size=params.mc_tile_size,
         )
         pos[perm] = pos_mc
         if acc < 0:

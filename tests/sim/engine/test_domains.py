@@ -32,7 +32,9 @@ def gas():
     return pos, mobile, gi, gf, skin
 
 
-def _run(gas, threads, block=300, sweeps=20, seed=9, delta=0.1, tile_sweeps=1, window=0):
+def _run(
+    gas, threads, block=300, sweeps=20, seed=9, delta=0.1, tile_sweeps=1, window=0, **kw
+):
     pos, mobile, gi, gf, skin = gas
     q = pos.copy()
     out = comp.mc_compress(
@@ -50,6 +52,7 @@ def _run(gas, threads, block=300, sweeps=20, seed=9, delta=0.1, tile_sweeps=1, w
         block=block,
         threads=threads,
         tile_sweeps=tile_sweeps,
+        **kw,
     )
     return q, out
 
@@ -136,6 +139,31 @@ def test_sweeps_per_tiling_are_validated_and_unused_without_tiles(gas):
     q1, o1 = _run(gas, 1, block=None, sweeps=3)
     q5, o5 = _run(gas, 1, block=None, sweeps=3, tile_sweeps=5)
     assert o1 == o5 and np.array_equal(q1, q5)
+
+
+def test_tile_size_caps_the_tiles_below_the_block(gas):
+    """``tile_size`` sizes the tiles at most about ``min(block, tile_size)`` spheres:
+    with ``block = 4000`` (fewer than the 4608 spheres: tiles, 2 x 2 by the block alone)
+    and ``tile_size = 300``, the run is the one of ``block = 300`` bit for bit (4 x 4
+    tiles); a ``tile_size`` above the block changes nothing; with ``block`` at least the
+    mobile count (the uniform choice) it is not used at all. ``tile_size = 1500`` gives
+    other tiles (2 x 2) and other trials, as many. Bad values are refused by name."""
+    pos, mobile, gi, gf, _ = gas
+    q300, o300 = _run(gas, 1)
+    assert dom.tile_layout(gi, mobile.size, 300) == (4, 4)
+    q, o = _run(gas, 1, block=4000, tile_size=300)
+    assert o == o300 and np.array_equal(q, q300)
+    q, o = _run(gas, 1, block=300, tile_size=5000)
+    assert o == o300 and np.array_equal(q, q300)
+    qu, ou = _run(gas, 1, block=None, sweeps=3)
+    q, o = _run(gas, 1, block=mobile.size, sweeps=3, tile_size=300)
+    assert o == ou and np.array_equal(q, qu) and o[4] == 0
+    q, o = _run(gas, 1, block=4000, tile_size=1500)  # other tiles: 2 x 2
+    assert dom.tile_layout(gi, mobile.size, 1500) == (2, 2)
+    assert o[1] == o300[1] and not np.array_equal(q, q300)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="tile_size"):
+            _run(gas, 1, tile_size=bad)
 
 
 def test_result_does_not_depend_on_the_numbering(gas):

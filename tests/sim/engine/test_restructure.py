@@ -118,6 +118,8 @@ def test_params_roundtrip_and_validation():
         (dict(mc_block=True), "mc_block"),
         (dict(mc_tile_sweeps=0), "mc_tile_sweeps"),
         (dict(mc_tile_sweeps=2.5), "mc_tile_sweeps"),
+        (dict(mc_tile_size=0), "mc_tile_size"),
+        (dict(mc_tile_size=100.0), "mc_tile_size"),
         (dict(turns_per_round=2, drop_order="one_at_a_time"), "turns_per_round"),
     ]:
         with pytest.raises(ValueError, match=match):
