@@ -101,14 +101,14 @@ class RestructureParams:
       default 8192 covers the paper's N = 2200), every trial picks a mobile sphere
       uniformly at random, on one thread. Larger packings run their trials on
       checkerboard tiles of at most about ``min(mc_block, mc_tile_size)`` spheres
-      (`sim.engine.domains`):
-      every trial is still a single-sphere Metropolis move, restricted to its sphere's
-      tile (the tiling shifts at random every `mc_tile_sweeps` sweeps, so the chain
-      keeps the Boltzmann law and crosses every boundary), and each sphere gets one
-      trial per sweep in expectation; the order of the trials changes and trials
-      leaving their tile are lost (`CycleInfo.mc_boundary_rejections`; 0.2-0.3 % of
-      them at 10^5 spheres). The tiles of one colour run on several threads
-      (`restructure`'s ``threads``) with the same result whatever their number.
+      (`sim.engine.domains`): every trial is still a single-sphere Metropolis move,
+      restricted to its sphere's tile (the tiling shifts at random every
+      `mc_tile_sweeps` sweeps, so the chain keeps the Boltzmann law and crosses every
+      boundary), and each sphere gets one trial per sweep in expectation; the order of
+      the trials changes and trials leaving their tile are lost
+      (`CycleInfo.mc_boundary_rejections`; 0.5 % of them at 10^5 spheres). The tiles
+      of one colour run on several threads (`restructure`'s ``threads``) with the same
+      result whatever their number.
     - `mc_tile_sweeps`: sweeps per draw of the tiling (``>= 1``; only with tiles). Each
       tile runs this many sweeps' worth of trials before the next tile, so the rows it
       loads serve that many trials per sphere while they are in cache (the default 10
@@ -118,8 +118,9 @@ class RestructureParams:
     - `mc_tile_size`: the MC's tiles hold at most about ``min(mc_block, mc_tile_size)``
       spheres (``>= 1``; only with tiles). A tile's rows (~250 bytes a sphere) then stay
       in a core's own cache while its trials run: at N = 10^5, tiles of ~1024 spheres
-      (10 x 10 tiles) made the MC 1.3 x faster on one thread and 1.7 x on two than tiles
-      of ~8192 (4 x 4), for 0.5 % of trials lost at tile boundaries instead of 0.2 %.
+      (10 x 10 tiles) made the MC of a cycle 1.4 x faster on one thread and 1.65 x on two
+      than tiles of ~8192 (4 x 4), for 0.5 % of trials lost at tile boundaries instead
+      of 0.2 %.
       Packings of at most `mc_block` mobile spheres do not use it.
     - `drop_step`: largest move of one sphere in one round of the drop and roll
       (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
