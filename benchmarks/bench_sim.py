@@ -241,6 +241,16 @@ def parallel_chains(n: int, cycles: int, extra: list[str]) -> tuple[float, float
     return rate_one, rate_two
 
 
+#: The RestructureParams fields the benchmark sets from flags of the same name
+#: (``mc_block`` -> ``--mc-block``), with what they do.
+_KNOBS = {
+    "mc_block": "a huge value gives the uniform choice of trial spheres at every N",
+    "mc_tile_sweeps": "sweeps per draw of the MC's tiling; only for N_mobile > mc_block",
+    "mc_tile_size": "the MC's tiles hold at most about min(mc_block, this) spheres; only "
+    "for N_mobile > mc_block",
+}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 500, 2200 only, 2 cycles")
@@ -252,27 +262,15 @@ def main() -> None:
         help="the MC compression's random stream in the cycles (sim.engine.compression."
         "GENERATORS; default the one sim.restructure uses), to compare streams",
     )
-    ap.add_argument(
-        "--mc-block",
-        type=int,
-        default=None,
-        help="RestructureParams.mc_block of the cycles (default 8192; a huge value gives "
-        "the uniform choice of trial spheres at every N)",
-    )
-    ap.add_argument(
-        "--mc-tile-sweeps",
-        type=int,
-        default=None,
-        help="RestructureParams.mc_tile_sweeps of the cycles (sweeps per draw of the MC's "
-        "tiling; default 10; only for N_mobile > mc_block)",
-    )
-    ap.add_argument(
-        "--mc-tile-size",
-        type=int,
-        default=None,
-        help="RestructureParams.mc_tile_size of the cycles (the MC's tiles hold at most "
-        "about min(mc_block, this) spheres; default 1024; only for N_mobile > mc_block)",
-    )
+    defaults = sim.RestructureParams()
+    for field, what in _KNOBS.items():
+        ap.add_argument(
+            "--" + field.replace("_", "-"),
+            type=int,
+            default=None,
+            help=f"RestructureParams.{field} of the cycles ({what}; default "
+            f"{getattr(defaults, field)})",
+        )
     ap.add_argument(
         "--parallel",
         action="store_true",
@@ -298,10 +296,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.interleave < 0:
         ap.error(f"--interleave must be >= 0, got {args.interleave}")
-    # the RestructureParams fields set by flags (--mc-block -> mc_block), passed on as
-    # the same flags to each size's process
-    knobs = {k: getattr(args, k) for k in ("mc_block", "mc_tile_sweeps", "mc_tile_size")}
-    knobs = {k: v for k, v in knobs.items() if v is not None}
+    # the _KNOBS given, passed on as the same flags to each size's process
+    knobs = {k: getattr(args, k) for k in _KNOBS if getattr(args, k) is not None}
     try:
         params = sim.RestructureParams(**knobs)
     except ValueError as e:

@@ -252,12 +252,11 @@ def mc_compress(
     _require_count("tile_sweeps", tile_sweeps)
     if tile_size is not None:
         _require_count("tile_size", tile_size)
-    from .domains import mc_compress_tiled, tile_layout  # (domains builds on this module)
+    # (domains builds on this module)
+    from .domains import mc_compress_tiled, tile_layout, tile_spheres
 
-    per_tile = None
-    if block is not None:
-        per_tile = int(block) if tile_size is None else min(int(block), int(tile_size))
-    if block is not None and nm > block and tile_layout(gi, nm, per_tile) != (1, 1):
+    per_tile = None if block is None else tile_spheres(block, tile_size)
+    if per_tile is not None and nm > block and tile_layout(gi, nm, per_tile) != (1, 1):
         if legacy:
             raise ValueError(
                 "mc_compress: the tiles (more mobile spheres than block) draw from "

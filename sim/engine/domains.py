@@ -30,13 +30,14 @@ sweep per tiling each sphere gets one trial in expectation before the tile is le
 every sweep loads the tile's rows afresh from memory (at N = 10^5 a trial then costs
 ~170-270 ns, against ~50-110 ns when the packing fits in the caches). With ``k = 10``
 the rows loaded serve ten trials each: the MC of a 10^5-sphere cycle took 1.95 s instead
-of 3.65 s (one thread, the same seeds). What changes: the tiling is redrawn every ``k``
-sweeps instead of every sweep (30 tilings in the 300 sweeps of a default cycle); a
+of 3.65 s (one thread, the same seeds, tiles of ~8192). What changes: the tiling is
+redrawn every ``k`` sweeps instead of every sweep (30 tilings in the 300 sweeps of a
+default cycle); a
 sphere moves ~``sqrt(k) delta / 3`` laterally in ``k`` sweeps, far less than a tile
 (~7-17 d), so the trials lost at the boundaries stay ~0.2-0.5 %. Tiles of ~1024 spheres
-(10 x 10 at 10^5) instead of ~8192 (4 x 4) made that MC 1.3 x faster on one thread and
-1.7 x on two (when two 2 MB tiles share the third-level cache, two threads were slower
-than one), for 0.5 % of trials lost instead of 0.2 %.
+(10 x 10 at 10^5) instead of ~8192 (4 x 4) made the MC of a 10^5 cycle 1.38 x faster on
+one thread and 1.65 x on two (with two 2 MB tiles sharing the third-level cache, two
+threads were slower than one), for 0.5 % of trials lost instead of 0.2 %.
 
 **Why the chain is valid.** For a given tiling, each tile gets ``k n_T`` applications
 of a single-sphere Metropolis kernel with a symmetric proposal restricted to that
@@ -113,6 +114,12 @@ def tiles_per_side(ncells: int, want: float) -> int:
     while t > 1 and ncells // t < MIN_TILE_CELLS:
         t -= 2
     return max(t, 1)
+
+
+def tile_spheres(block: int, tile_size: int | None) -> int:
+    """The most spheres, about, of one MC tile: ``min(block, tile_size)``
+    (`sim.RestructureParams.mc_block`, `mc_tile_size`), ``block`` without a tile size."""
+    return int(block) if tile_size is None else min(int(block), int(tile_size))
 
 
 def tile_layout(gi: np.ndarray, n_mobile: int, block: int) -> tuple[int, int]:

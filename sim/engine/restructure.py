@@ -120,8 +120,7 @@ class RestructureParams:
       in a core's own cache while its trials run: at N = 10^5, tiles of ~1024 spheres
       (10 x 10 tiles) made the MC of a cycle 1.4 x faster on one thread and 1.65 x on two
       than tiles of ~8192 (4 x 4), for 0.5 % of trials lost at tile boundaries instead
-      of 0.2 %.
-      Packings of at most `mc_block` mobile spheres do not use it.
+      of 0.2 %. Packings of at most `mc_block` mobile spheres do not use it.
     - `drop_step`: largest move of one sphere in one round of the drop and roll
       (arc length; > 0). Moves also stop at every event, so Z and the bridge fraction
       barely depend on it (ALGORITHMS.md section 5). Capped at
@@ -417,8 +416,10 @@ def mc_order(
     `RestructureParams.mc_block`), by its tiles of at most about ``min(block,
     tile_size)`` spheres (`_tiled_order`; ``tile_size`` None: ``block``). The result
     does not depend on it."""
+    from .domains import tile_spheres
+
     if n_mobile > block:
-        return _tiled_order(pos, gi, gf, block if tile_size is None else min(block, tile_size))
+        return _tiled_order(pos, gi, gf, tile_spheres(block, tile_size))
     return _cell_order(pos, gi, gf)
 
 
