@@ -102,7 +102,8 @@ from .geometry import (
     forces3_xyz,
     triangle_contains,
 )
-from .ordering import height_order, order_workspace
+from .ordering import height_order, order_workspace, ties_by_rank
+from .prefetch import prefetch
 
 MAX_CONTACTS = 8
 NB_CAP = 256
@@ -112,6 +113,11 @@ NUDGE = 1e-7
 #: (`sim.engine.cells.NeighbourLists`).
 DROP_SKIN = 0.15
 DROP_SKIN_Z = 0.7
+#: Fewest spheres for which `collective_drop` prefetches the rows of the turns ahead
+#: (`sim.engine.prefetch`; the drop and roll of a cycle, prefetching against not, in one
+#: process: 0.965 x at N = 2200, whose rows stay in the second-level cache, 1.016 x at
+#: 10^4, 1.12 x at 3 x 10^4, 1.18 x at 10^5).
+PREFETCH_MIN = 8000
 
 # engine counters (indices into the counters array)
 C_GUARD = 0
@@ -604,6 +610,30 @@ def triplet_valid(i, sup, pos, gf, ctol, crit, eps):
     return triangle_contains(-ax, -ay, -bx, -by, -cx, -cy, eps)
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def _prefetch_turns(i1, i2, pos, stable, sup, seen, cl, nl, ws):
+    """Prefetch (`sim.engine.prefetch`) the rows of sphere ``i2``, whose turn is two
+    ahead, and, from ``i1``'s neighbour list (its rows prefetched a turn ago), the
+    positions and cell keys of the next turn's neighbours. Changes nothing."""
+    lst = nl.lst
+    prefetch(pos, i2)
+    prefetch(lst, i2)
+    prefetch(nl.cnt, i2)
+    prefetch(nl.cxyz, i2)
+    prefetch(nl.ref, i2)
+    prefetch(stable, i2)
+    prefetch(sup, i2)
+    prefetch(seen, i2)
+    prefetch(ws.last_hit, i2)
+    prefetch(ws.last_pair, i2)
+    prefetch(cl.cell, i2)
+    for a in range(nl.cnt[i1]):
+        j = lst[i1, a]
+        prefetch(pos, j)
+        prefetch(nl.cxyz, j)
+        prefetch(nl.stamp, j)
+
+
 @njit(cache=True, _nrt=False)
 def _drop_round(
     order,
@@ -627,17 +657,21 @@ def _drop_round(
     ws,
     nkeys,
     resume,
+    ahead,
 ):
     """The turns of a round of `collective_drop`: spheres ``act[order[o]]`` for ``o`` from
     ``o0`` (from its turn ``t0``; ``t0 > 0``: resumed, its support already checked). With
     neighbour lists (``use_lists``, `sim.engine.cells.NeighbourLists` ``nl``), returns
     True when a list would overflow, after the turn that re-referenced a sphere, with
     ``resume`` = where to go on once the lists have grown; False when the round is
-    done."""
+    done. ``ahead``: prefetch the rows of the next two turns (`_prefetch_turns`)."""
     gf = cl.gf
     sup_out = ws.sup_out
     for o in range(o0, na):
         i = act[order[o]]
+        if ahead and o + 2 < na:
+            i1 = act[order[o + 1]]
+            _prefetch_turns(i1, act[order[o + 2]], pos, stable, sup, seen, cl, nl, ws)
         t_first = 0
         if o == o0 and t0 > 0:
             t_first = t0
@@ -709,6 +743,7 @@ def collective_drop(
     counters,
     skin=DROP_SKIN,
     skin_z=DROP_SKIN_Z,
+    prefetch_min=PREFETCH_MIN,
 ):
     """Stage 3 of a cycle: rounds in order of increasing height; in each, every sphere that
     is unstable, or stable on a support that has moved since, takes ``turns_each`` turns
@@ -718,7 +753,24 @@ def collective_drop(
     listed each round before the (stable) sort by height, which breaks ties of height;
     the identity unless the spheres were renumbered for memory locality. ``skin``,
     ``skin_z``: the neighbour lists' skins (module docstring; ``skin <= 0``: the cell
-    scan); they change the speed only, never the result."""
+    scan); they change the speed only, never the result, and so does ``prefetch_min``,
+    the fewest spheres for which the rows of the turns ahead are prefetched (with the
+    neighbour lists only).
+
+    The spheres of a round are listed in memory order and their ties of height put in
+    scan order (`sim.engine.ordering.ties_by_rank`): the order of a listing in scan
+    order, element for element, with sequential reads (at N = 10^5 the listing took
+    0.14-0.16 s of a cycle instead of 0.37-0.55 s).
+
+    **Prefetching.** A turn is a long chain of dependent arithmetic, so the loads of
+    the next sphere's rows and of its neighbours' positions would start only with its
+    turn; with ~10^4 spheres or more the packing's rows (~350 bytes a sphere) outgrow
+    the second-level cache and those loads wait on the third level or on memory.
+    `_prefetch_turns` issues them one and two turns ahead (from `PREFETCH_MIN`
+    spheres). The drop and roll of a 10^5-sphere cycle: 1.18 x faster from prefetching,
+    1.3-1.5 x with the listing above (alternated in one process, the packings bit for
+    bit).
+    """
     np.random.seed(seed)
     n = pos.shape[0]
     mcount = np.zeros(n, dtype=np.int64)
@@ -733,11 +785,19 @@ def collective_drop(
     nl = make_lists(pos, cl, rmax, skin if use_lists else 0.0, skin_z)
     nkeys = np.empty(NB_CAP, dtype=np.int64)
     resume = np.zeros(2, dtype=np.int64)
+    ahead = use_lists and n >= prefetch_min
+    # the active spheres are listed in memory order (sequential reads), and the ties of
+    # height then put in scan order: the order of a listing in scan order, element for
+    # element
+    rank = np.empty(n, dtype=np.int64)
+    in_order = True
+    for o in range(n):
+        rank[scan[o]] = o
+        in_order = in_order and scan[o] == o
     rounds = 0
     for _r in range(max_rounds):
         na = 0
-        for o in range(n):
-            i = scan[o]
+        for i in range(n):
             if is_base[i]:
                 continue
             if not stable[i]:
@@ -757,6 +817,8 @@ def collective_drop(
             keys[a] = pos[act[a], 2]
         # stable by height (ties in scan order), as argsort(kind="mergesort"), faster
         order = height_order(keys, na, ow[0], ow[1], ow[2], ow[3], ow[4])
+        if not in_order:
+            ties_by_rank(order, na, ow[2], act, rank)
         # the round's turns (a kernel without reference counting), resumed after a
         # neighbour list grew
         o0 = 0
@@ -783,6 +845,7 @@ def collective_drop(
             ws,
             nkeys,
             resume,
+            ahead,
         ):
             nl = grow_lists(nl, ws.cells)
             counters[C_LIST_GROW] += 1

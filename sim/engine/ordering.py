@@ -99,6 +99,32 @@ def height_order(keys, n, work_u, work_i, out_u, out_i, hist):
 
 
 @njit(cache=True)
+def ties_by_rank(order, n, sorted_u, item, rank):
+    """Within each run of equal keys of a `height_order` result ``order[:n]`` (the keys
+    sorted, as bit patterns, in ``sorted_u[:n]``: its ``out_u``), reorder by
+    ``rank[item[order[a]]]`` ascending (insertion sort: runs have a few keys). The order
+    by key, ties by rank, whatever order the keys were listed in: the drop and roll lists
+    its spheres in memory order and breaks ties in scan order."""
+    a = 0
+    while a < n - 1:
+        if sorted_u[a + 1] != sorted_u[a]:
+            a += 1
+            continue
+        e = a + 2
+        while e < n and sorted_u[e] == sorted_u[a]:
+            e += 1
+        for c in range(a + 1, e):
+            v = order[c]
+            rv = rank[item[v]]
+            b = c
+            while b > a and rank[item[order[b - 1]]] > rv:
+                order[b] = order[b - 1]
+                b -= 1
+            order[b] = v
+        a = e
+
+
+@njit(cache=True)
 def order_workspace(n):
     """Scratch arrays of `height_order` for up to ``n`` keys."""
     return (

@@ -146,3 +146,53 @@ def test_lists_grow_when_full():
     brute = _brute_lists(grown.ref, gf, grown.par)
     for k in range(len(pos)):
         assert set(grown.lst[k, : grown.cnt[k]]) == brute[k]
+
+
+def test_prefetching_changes_nothing(drop_inputs):
+    """The prefetches of the turns ahead (`sim.engine.prefetch`, on from
+    `PREFETCH_MIN` spheres) leave every result the same, bit for bit."""
+    for args in drop_inputs:
+        out = []
+        for pmin in (0, 10**9):
+            a = _copy(args)
+            a[12] = np.zeros(dr.N_COUNTERS, dtype=np.int64)
+            rounds = dr.collective_drop(*a, dr.DROP_SKIN, dr.DROP_SKIN_Z, pmin)
+            out.append((a[0], a[2], a[3], rounds, a[12]))
+        (p0, s0, u0, r0, c0), (p1, s1, u1, r1, c1) = out
+        assert p0.tobytes() == p1.tobytes()
+        assert np.array_equal(s0, s1) and np.array_equal(u0, u1)
+        assert r0 == r1 and np.array_equal(c0, c1)
+
+
+def test_renumbered_spheres_drop_the_same(drop_inputs):
+    """The same spheres stored in another order (``scan`` naming them in the original
+    order, the cell lists filled in it, as `sim.restructure` does for memory locality)
+    give the same packing, sphere for sphere: the rounds list their spheres in memory
+    order and break ties of height in scan order."""
+    rng = np.random.default_rng(11)
+    for args in drop_inputs:
+        pos, is_base, stable, sup, scan, cl = args[:6]
+        n = pos.shape[0]
+        gi, gf = cl.gi, cl.gf
+        ref = _copy(args)
+        ref[5] = cells.build_cells_in_order(ref[0], ref[4], gi, gf)
+        ref[12] = np.zeros(dr.N_COUNTERS, dtype=np.int64)
+        r_ref = dr.collective_drop(*ref)
+        q = rng.permutation(n)  # new sphere k is old sphere q[k]
+        qinv = np.empty(n, dtype=np.int64)
+        qinv[q] = np.arange(n)
+        new = _copy(args)
+        new[0] = pos[q].copy()
+        new[1] = is_base[q].copy()
+        new[2] = stable[q].copy()
+        new[3] = np.where(sup[q] >= 0, qinv[np.maximum(sup[q], 0)], sup[q])
+        new[4] = qinv[scan]
+        new[5] = cells.build_cells_in_order(new[0], new[4], gi, gf)
+        new[12] = np.zeros(dr.N_COUNTERS, dtype=np.int64)
+        r_new = dr.collective_drop(*new)
+        assert r_new == r_ref
+        assert new[0].tobytes() == ref[0][q].tobytes()
+        assert np.array_equal(new[2], ref[2][q])
+        back = np.where(new[3] >= 0, q[np.maximum(new[3], 0)], new[3])
+        assert np.array_equal(back, ref[3][q])
+        assert np.array_equal(new[12], ref[12])
