@@ -28,6 +28,7 @@ does not bias).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import json
 import math
@@ -208,6 +209,27 @@ def bench(
     )
 
 
+def compile_kernels(params: sim.RestructureParams, threads: int = 1) -> dict:
+    """Run once, on small packings, every kernel that a size's process runs (the deposit,
+    a cycle, the MC with each stream, with the uniform choice and on tiles), so that
+    numba's on-disk cache holds them all: each size's process then loads them instead
+    of compiling, and its deposit time and peak memory are the simulator's own.
+    Compiling them in the first size's process added ~16 s to its deposit and ~330 MB
+    to its peak memory (561 MB instead of ~230 MB at N = 500, cold cache)."""
+    t0 = time.perf_counter()
+    p = sim.deposit(300, lx=6.0, ly=6.0, seed=0)
+    mc_throughput(p, params, 1, generator="xoshiro256**")
+    mc_throughput(p, params, 1, generator="mt19937", block=None)
+    sim.restructure(p, params, seed=[0, 0], return_info=True, threads=threads)
+    # 2 x 2 tiles: a box of at least 8 MC cells a side, tiles of ~500 spheres
+    tiled = dataclasses.replace(params, mc_block=500, mc_sweeps=2)
+    q = sim.deposit(2500, lx=12.0, ly=12.0, seed=0)
+    sim.restructure(q, tiled, seed=[0, 0], return_info=True, threads=threads)
+    mc_throughput(q, tiled, 1, threads=threads)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    return {"seconds": time.perf_counter() - t0, "peak_bytes": peak}
+
+
 def cycles_only(n: int, cycles: int, params: sim.RestructureParams, seed: int) -> dict:
     """Wall seconds of ``cycles`` cycles of one chain at N (after a warm-up cycle)."""
     side = 10.0 * math.sqrt(n / 2200.0)
@@ -291,6 +313,7 @@ def main() -> None:
         "changes between the cycles and the baseline (default 0: none)",
     )
     ap.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--compile", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--chain", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=1, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -312,6 +335,9 @@ def main() -> None:
         out = bench(args.one, args.cycles, params, threads=args.threads, interleave=args.interleave)
         print(json.dumps(out))
         return
+    if args.compile:
+        print(json.dumps(compile_kernels(params, threads=args.threads)))
+        return
     if args.chain is not None:
         print(json.dumps(cycles_only(args.chain, args.cycles, params, args.seed)))
         return
@@ -325,6 +351,19 @@ def main() -> None:
         "baseline b = numpy brute-force pair distances of 2200 points (best of 5, measured "
         "in each size's own process); times per cycle, mean of "
         f"{cycles} cycles after a warm-up cycle; MC tiles on {args.threads} thread(s)"
+    )
+    warm = subprocess.run(
+        [sys.executable, __file__, "--compile", "--threads", str(args.threads)]
+        + ([] if args.mc_generator is None else ["--mc-generator", args.mc_generator])
+        + passed,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    w = json.loads(warm.strip().splitlines()[-1])
+    print(
+        f"kernels compiled or loaded from numba's cache first, in their own process: "
+        f"{w['seconds']:.1f} s, peak {w['peak_bytes'] / 1e6:.0f} MB (not in the table)"
     )
     head = (
         f"{'N':>7} {'cell':>6} {'s/cycle':>8} {'x b':>6} {'CPU x b':>8} {'dilation':>9} "
