@@ -46,7 +46,9 @@ def prefetch(typingctx, arr, idx):
         i8p = ir.IntType(8).as_pointer()
         i32 = ir.IntType(32)
         fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0i8")
+        # the intrinsic's name carries the pointer type ("llvm.prefetch.p0i8" with typed
+        # pointers, "llvm.prefetch.p0" with opaque ones): llvmlite mangles it
+        fn = builder.module.declare_intrinsic("llvm.prefetch", [i8p], fnty)
         # read (0), highest temporal locality (3), data cache (1)
         rw, locality, data = (ir.Constant(i32, v) for v in (0, 3, 1))
         builder.call(fn, [builder.bitcast(ptr, i8p), rw, locality, data])
