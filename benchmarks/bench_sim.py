@@ -263,6 +263,15 @@ def parallel_chains(n: int, cycles: int, extra: list[str]) -> tuple[float, float
     return rate_one, rate_two
 
 
+def _in_own_process(flags: list[str]) -> dict:
+    """Run this script with ``flags`` in a fresh process (its own peak memory, its own
+    numba state) and return the JSON object its last line prints."""
+    out = subprocess.run(
+        [sys.executable, __file__, *flags], check=True, capture_output=True, text=True
+    ).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
 #: The RestructureParams fields the benchmark sets from flags of the same name
 #: (``mc_block`` -> ``--mc-block``), with what they do.
 _KNOBS = {
@@ -352,15 +361,10 @@ def main() -> None:
         "in each size's own process); times per cycle, mean of "
         f"{cycles} cycles after a warm-up cycle; MC tiles on {args.threads} thread(s)"
     )
-    warm = subprocess.run(
-        [sys.executable, __file__, "--compile", "--threads", str(args.threads)]
-        + ([] if args.mc_generator is None else ["--mc-generator", args.mc_generator])
-        + passed,
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
-    w = json.loads(warm.strip().splitlines()[-1])
+    # the settings every child process gets: stream, parameters, threads
+    common = ([] if args.mc_generator is None else ["--mc-generator", args.mc_generator])
+    common += passed + ["--threads", str(args.threads)]
+    w = _in_own_process(["--compile"] + common)
     print(
         f"kernels compiled or loaded from numba's cache first, in their own process: "
         f"{w['seconds']:.1f} s, peak {w['peak_bytes'] / 1e6:.0f} MB (not in the table)"
@@ -372,16 +376,10 @@ def main() -> None:
     print(head)
     rows = []
     for n in sizes:
-        out = subprocess.run(
-            [sys.executable, __file__, "--one", str(n), "--cycles", str(cycles)]
-            + ([] if args.mc_generator is None else ["--mc-generator", args.mc_generator])
-            + passed
-            + ["--threads", str(args.threads), "--interleave", str(args.interleave)],
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout
-        r = json.loads(out.strip().splitlines()[-1])
+        r = _in_own_process(
+            ["--one", str(n), "--cycles", str(cycles), "--interleave", str(args.interleave)]
+            + common
+        )
         rows.append(r)
         print(
             f"{n:7d} {r['side']:6.1f} {r['t_cycle']:8.3f} {r['t_cycle'] / r['baseline']:6.2f} "

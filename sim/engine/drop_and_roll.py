@@ -671,7 +671,8 @@ def _drop_round(
         i = act[order[o]]
         if ahead and o + 2 < na:
             i1 = act[order[o + 1]]
-            _prefetch_turns(i1, act[order[o + 2]], pos, stable, sup, seen, cl, nl, ws)
+            i2 = act[order[o + 2]]
+            _prefetch_turns(i1, i2, pos, stable, sup, seen, cl, nl, ws)
         t_first = 0
         if o == o0 and t0 > 0:
             t_first = t0
@@ -749,9 +750,9 @@ def collective_drop(
     is unstable, or stable on a support that has moved since, takes ``turns_each`` turns
     (1: the collective rule, spheres moving together; large: each sphere run to rest one
     at a time). Returns the number of rounds. Unstable spheres left after ``max_rounds``
-    keep ``stable = False`` and ``sup = -1``. ``scan`` is the order in which spheres are
-    listed each round before the (stable) sort by height, which breaks ties of height;
-    the identity unless the spheres were renumbered for memory locality. ``skin``,
+    keep ``stable = False`` and ``sup = -1``. ``scan`` (the spheres in the order of the
+    original numbering: the identity unless they were renumbered for memory locality)
+    breaks ties of height, lowest position in ``scan`` first. ``skin``,
     ``skin_z``: the neighbour lists' skins (module docstring; ``skin <= 0``: the cell
     scan); they change the speed only, never the result, and so does ``prefetch_min``,
     the fewest spheres for which the rows of the turns ahead are prefetched (with the
@@ -790,10 +791,8 @@ def collective_drop(
     # height then put in scan order: the order of a listing in scan order, element for
     # element
     rank = np.empty(n, dtype=np.int64)
-    in_order = True
     for o in range(n):
         rank[scan[o]] = o
-        in_order = in_order and scan[o] == o
     rounds = 0
     for _r in range(max_rounds):
         na = 0
@@ -815,10 +814,10 @@ def collective_drop(
         rounds += 1
         for a in range(na):
             keys[a] = pos[act[a], 2]
-        # stable by height (ties in scan order), as argsort(kind="mergesort"), faster
+        # by height, as argsort(kind="stable"), faster; then the ties in scan order
+        # (ow[2]: the keys as height_order left them, sorted)
         order = height_order(keys, na, ow[0], ow[1], ow[2], ow[3], ow[4])
-        if not in_order:
-            ties_by_rank(order, na, ow[2], act, rank)
+        ties_by_rank(order, na, ow[2], act, rank)
         # the round's turns (a kernel without reference counting), resumed after a
         # neighbour list grew
         o0 = 0
