@@ -408,10 +408,16 @@ def main() -> None:
                 f"CPU {np.median(c):.2f} ({c.min():.2f}-{c.max():.2f})"
             )
     if args.parallel:
+        tb_before, _ = baseline()
         one, two = parallel_chains(2200, max(10, 5 * cycles), passed)
+        tb_after, _ = baseline()
+        tb_par = min(tb_before, tb_after)
         print(
             f"chains in parallel (N = 2200): one chain {one:.2f} cycles/s, two at once "
-            f"{two:.2f} cycles/s together = {two / one:.2f} x one (2 cores: at most 2)"
+            f"{two:.2f} cycles/s together = {two / one:.2f} x one (2 cores: at most 2); "
+            f"seconds per cycle {1 / one:.3f} alone = {1 / (one * tb_par):.2f} b, "
+            f"{1 / two:.3f} with two at once = {1 / (two * tb_par):.2f} b (b = {tb_par:.3f} s, "
+            "the best of this process's baselines before and after the chains)"
         )
     if len(rows) >= 2:
         ns = np.array([r["n"] for r in rows], dtype=float)
