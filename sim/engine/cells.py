@@ -186,9 +186,11 @@ def build_cells_in_order(pos, order, gi, gf):
     return cl
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def cell_update(i, pos, cl):
-    """Move sphere i to the cell of its (wrapped) position if that changed."""
+    """Move sphere i to the cell of its (wrapped) position if that changed (inlined into
+    its callers, like the drop and roll's other per-turn kernels here: see
+    `sim.engine.drop_and_roll`, "Kernels inlined into the turn")."""
     c = cell_index(pos[i, 0], pos[i, 1], pos[i, 2], cl.gi, cl.gf)
     if c != cl.cell[i]:
         cell_remove(i, cl)
@@ -598,7 +600,7 @@ def _set_cxyz(j, cl, cxyz):
     cxyz[j, 0] = c // (nz * ny)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def note_cell(i, c_before, cl, nl):
     """After sphere ``i`` moved: if `cell_update` moved it to another cell of ``cl`` (to
     that cell's head), give it the next stamp and its new cell coordinates."""
@@ -608,7 +610,7 @@ def note_cell(i, c_before, cl, nl):
         _set_cxyz(i, cl, nl.cxyz)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def must_rereference(i, pos, nl):
     """Whether sphere ``i`` has moved from its reference by more than ``skin / 2``
     horizontally or ``skin_z / 2`` vertically."""
@@ -674,7 +676,7 @@ def rereference(i, pos, nl, cells):
     return True
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def list_gather(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec, keys):
     """`gather` from sphere ``i``'s neighbour list: the same neighbours, displacements
     and order (sorted by the scan rank of their cell of ``cl`` around the sphere's, then

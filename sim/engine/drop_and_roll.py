@@ -60,6 +60,15 @@ kernel not inlined increfs every array it receives on entry and decrefs it on ex
 about 50 atomic pairs per turn and a quarter of the drop and roll's time. The
 arithmetic, and so every result, is the same. A kernel so compiled that tried to
 allocate would fail to compile: the flag cannot go wrong silently.
+
+**Kernels inlined into the turn.** The per-turn calls into `sim.engine.cells`
+(`list_gather`, `cell_update`, `note_cell`, `must_rereference`) are compiled into their
+callers (numba's ``inline="always"``) rather than called. Each call passed the cell list
+and the neighbour lists, tuples of arrays whose every shape, stride and pointer went
+through memory: called, the stage took 1.08-1.15 x as long at N = 2200 (medians of five
+runs of 16 pairs), 1.14 x at 10^4 and 1.07 x at 10^5 (alternated in one process, the
+same packings). Inlining the entering roots of `sim.engine.geometry` as well gave
+nothing more and lengthened the first compilation (~18 s more instead of ~4 s).
 """
 
 # numba's on-disk cache (cache=True) is keyed on this file only: after changing a kernel
