@@ -110,10 +110,14 @@ def _drop_from_list(k, i, nbl):
 
 
 @njit(cache=True, _nrt=False)
-def _list_of(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist, symmetric):
-    """Rebuild sphere i's list (nearest first) from the references: every j with
-    ``|ref_i - ref_j| < rlist``; with ``symmetric``, also append i to the lists of its
-    mobile neighbours. Returns False when a list is full (the caller grows them)."""
+def _list_of(i, W, rcl, is_mobile, nbl, cells, rlist, symmetric):
+    """Rebuild sphere i's list from the references: every j with ``|ref_i - ref_j| <
+    rlist``, in the order of the cell scan; with ``symmetric``, also append i to the lists
+    of its mobile neighbours. Returns False when a list is full (the caller grows them).
+    The order decides nothing but where an overlap scan stops: sorting the list nearest
+    first, as earlier versions did, cost more than it saved (the MC of a 2200-sphere
+    cycle 1.035-1.054 x faster without, medians of 4 runs of 12-16 pairs; within noise at
+    10^5)."""
     lx = rcl.gf[0]
     ly = rcl.gf[1]
     hx = 0.5 * lx
@@ -136,13 +140,7 @@ def _list_of(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist, symmetric):
                 if d2 < r2:
                     if cnt >= cap:
                         return False
-                    m = cnt
-                    while m > 0 and d2buf[m - 1] > d2:
-                        d2buf[m] = d2buf[m - 1]
-                        nbl[i, m + 1] = nbl[i, m]
-                        m -= 1
-                    d2buf[m] = d2
-                    nbl[i, m + 1] = j
+                    nbl[i, cnt + 1] = j
                     cnt += 1
                     if symmetric and is_mobile[j]:
                         mj = nbl[j, 0]
@@ -156,17 +154,17 @@ def _list_of(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist, symmetric):
 
 
 @njit(cache=True)
-def _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
+def _all_lists(W, mobile, rcl, is_mobile, nbl, cells, rlist):
     """Every mobile sphere's list from the references (the list invariant from scratch)."""
     nbl[:, 0] = 0
     for a in range(mobile.shape[0]):
-        if not _list_of(mobile[a], W, rcl, is_mobile, nbl, d2buf, cells, rlist, False):
+        if not _list_of(mobile[a], W, rcl, is_mobile, nbl, cells, rlist, False):
             return False
     return True
 
 
 @njit(cache=True, _nrt=False)
-def _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+def _rereference(i, W, rcl, is_mobile, nbl, cells, rlist):
     """Move sphere i's reference to its position and restore the list invariant."""
     for b in range(1, nbl[i, 0] + 1):
         k = nbl[i, b]
@@ -179,7 +177,7 @@ def _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
     if c != rcl.cell[i]:
         cell_remove(i, rcl)
         cell_insert(i, c, rcl)
-    return _list_of(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist, True)
+    return _list_of(i, W, rcl, is_mobile, nbl, cells, rlist, True)
 
 
 @njit(cache=True)
@@ -326,7 +324,7 @@ ACCEPTED_GROW = 3
 
 
 @njit(cache=True, _nrt=False)
-def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin):
+def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin):
     """The geometric part of a trial of sphere i to the (wrapped) point ``(x, y, z)``,
     whose floor and Metropolis tests passed: re-reference i first if the trial lies
     farther than ``skin / 2`` from its reference (module docstring), test the overlaps,
@@ -352,7 +350,7 @@ def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin):
         W[i, _X] != W[i, _R] or W[i, _X + 1] != W[i, _R + 1] or W[i, _X + 2] != W[i, _R + 2]
     ):
         rerefs += 1
-        if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+        if not _rereference(i, W, rcl, is_mobile, nbl, cells, rlist):
             return GROW_THEN_RETRY, rerefs
         ex = min_image(x - W[i, _R], hx, lx)
         ey = min_image(y - W[i, _R + 1], hy, ly)
@@ -369,19 +367,19 @@ def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin):
     if e2 > half2:
         # keep every sphere within skin / 2 of its reference
         rerefs += 1
-        if not _rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, rlist):
+        if not _rereference(i, W, rcl, is_mobile, nbl, cells, rlist):
             return ACCEPTED_GROW, rerefs
     return ACCEPTED, rerefs
 
 
 @njit(cache=True)
-def _grow_all(nbl, W, mobile, rcl, is_mobile, d2buf, cells, rlist, bound):
+def _grow_all(nbl, W, mobile, rcl, is_mobile, cells, rlist, bound):
     """Lists twice as long, rebuilt from the references (repeated until they fit);
     empty when a list outgrew its bound (only possible with overlapping spheres)."""
     n = W.shape[0]
     while True:
         nbl = _grown(nbl, n, bound)
-        if nbl.shape[0] == 0 or _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, rlist):
+        if nbl.shape[0] == 0 or _all_lists(W, mobile, rcl, is_mobile, nbl, cells, rlist):
             return nbl
 
 
@@ -405,10 +403,9 @@ def work_arrays(pos, mobile, gi, gf, skin, capacity):
         is_mobile[mobile[a]] = True
     bound = list_capacity(skin)
     nbl = np.empty((n, max(1, min(capacity, bound)) + 1), dtype=np.int32)
-    d2buf = np.empty(bound + 1)
     cells = np.empty(27, dtype=np.int64)
-    if not _all_lists(W, mobile, rcl, is_mobile, nbl, d2buf, cells, 1.0 + skin):
-        nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, d2buf, cells, 1.0 + skin, bound)
+    if not _all_lists(W, mobile, rcl, is_mobile, nbl, cells, 1.0 + skin):
+        nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, cells, 1.0 + skin, bound)
     return W, rcl, is_mobile, nbl
 
 
@@ -451,7 +448,6 @@ def _mc_kernel(
     if nbl.shape[0] == 0:
         return -1, 0, 0, 0
     bound = list_capacity(skin)
-    d2buf = np.empty(bound + 1)
     cells = np.empty(27, dtype=np.int64)
     rerefs = 0
     acc = 0
@@ -490,14 +486,14 @@ def _mc_kernel(
                     _place(i, x, y, z, W)
                     acc += 1
                 continue
-            res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin)
+            res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin)
             rerefs += rr
             if res >= GROW_THEN_RETRY:
-                nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, d2buf, cells, 1.0 + skin, bound)
+                nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, cells, 1.0 + skin, bound)
                 if nbl.shape[0] == 0:
                     return -1, 0, 0, 0
                 if res == GROW_THEN_RETRY:
-                    res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin)
+                    res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin)
                     rerefs += rr
             if res == ACCEPTED or res == ACCEPTED_GROW:
                 acc += 1

@@ -206,7 +206,7 @@ def _extent(cols, a, w):
 
 
 @njit(cache=True, _nrt=False)
-def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cells, s, tally):
+def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells, s, tally):
     """The ``k n_T`` trials of tile T (module docstring; ``k`` the last entry of ``geo``)
     from its stream ``s``; adds accepted, tried, re-references and trials rejected at
     the tile boundary to ``tally[T]``. Returns False if a list outgrew its bound."""
@@ -255,7 +255,7 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cel
                 _place(i, x, y, z, W)
                 acc += 1
             continue
-        res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, d2buf, cells, skin)
+        res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin)
         rerefs += rr
         if res == ACCEPTED:
             acc += 1
@@ -271,7 +271,7 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2buf, cel
 
 @njit(cache=True, parallel=True)
 def _colour_parallel(
-    tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2, cells, states, tally
+    tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells, states, tally
 ):
     """The tiles of one colour, on numba's threads (they share no data)."""
     ok = np.ones(tiles.shape[0], dtype=np.bool_)
@@ -287,7 +287,6 @@ def _colour_parallel(
             mobile,
             is_mobile,
             nbl,
-            d2[k],
             cells[k],
             states[T],
             tally,
@@ -297,7 +296,7 @@ def _colour_parallel(
 
 @njit(cache=True)
 def _colour_serial(
-    tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2, cells, states, tally
+    tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells, states, tally
 ):
     """The tiles of one colour, one after the other (the same result as in parallel)."""
     for k in range(tiles.shape[0]):
@@ -312,7 +311,6 @@ def _colour_serial(
             mobile,
             is_mobile,
             nbl,
-            d2[0],
             cells[0],
             states[T],
             tally,
@@ -374,7 +372,6 @@ def _tiled_kernel(
     colours = _colours(tx, ty)
     ncol = colours.shape[0]
     per = colours.shape[1]
-    d2 = np.empty((per, bound + 1))
     cells = np.empty((per, 27), dtype=np.int64)
     txmap = _column_tiles(nx, tx)
     tymap = _column_tiles(ny, ty)
@@ -405,7 +402,7 @@ def _tiled_kernel(
         geo = (colx, coly, ty, delta, temp, skin, reps)
         for c in range(ncol):
             tiles = colours[order[c]]
-            args = (tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, d2, cells)
+            args = (tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells)
             ok = (
                 _colour_parallel(*args, states, tally)
                 if parallel

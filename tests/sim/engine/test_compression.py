@@ -130,15 +130,13 @@ def test_rereferences_keep_the_lists_exact(dilated):
     skin = 0.4
     gi, gf = make_grid(6.0, 6.0, pos[:, 2].min() - 0.5, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
     W, rcl, is_mobile, nbl = comp.work_arrays(pos.copy(), mobile, gi, gf, skin, 63)
-    bound = comp.list_capacity(skin)
-    d2buf = np.empty(bound + 1)
     cells = np.empty(27, dtype=np.int64)
     rng = np.random.default_rng(5)
     for i in rng.choice(mobile, size=600):
         W[i, :3] += rng.uniform(-0.2, 0.2, size=3) * [1.0, 1.0, 0.5]
         W[i, :2] %= 6.0
         W[i, 2] = max(W[i, 2], 0.5)
-        assert comp._rereference(i, W, rcl, is_mobile, nbl, d2buf, cells, 1.0 + skin)
+        assert comp._rereference(i, W, rcl, is_mobile, nbl, cells, 1.0 + skin)
     ref = W[:, 3:6]
     d = ref[:, None, :] - ref[None, :, :]
     d[..., :2] -= 6.0 * np.round(d[..., :2] / 6.0)
