@@ -86,9 +86,12 @@ MC_LIST_START = 47
 GENERATORS = ("xoshiro256**", "mt19937")
 MC_GENERATOR = "xoshiro256**"
 
-# columns of the work array W: position (0-2) and reference (3-5) of each sphere
+# columns of the work array W: position (0-2) and reference (3-5) of each sphere, the
+# mark of a re-reference (6, `_rereference`) and the sphere's re-references so far (7)
 _X = 0
 _R = 3
+_MARK = 6
+_NREF = 7
 
 
 @njit(cache=True)
@@ -110,10 +113,11 @@ def _drop_from_list(k, i, nbl):
 
 
 @njit(cache=True, _nrt=False)
-def _list_of(i, W, rcl, is_mobile, nbl, cells, rlist, symmetric):
+def _list_of(i, W, rcl, is_mobile, nbl, cells, rlist, symmetric, mark):
     """Rebuild sphere i's list from the references: every j with ``|ref_i - ref_j| <
     rlist``, in the order of the cell scan; with ``symmetric``, also append i to the lists
-    of its mobile neighbours. Returns False when a list is full (the caller grows them).
+    of its mobile neighbours but those marked ``mark`` (``W[j, 6]``: their lists hold i
+    already). Returns False when a list is full (the caller grows them).
     The order decides nothing but where an overlap scan stops: sorting the list nearest
     first, as earlier versions did, cost more than it saved (the MC of a 2200-sphere
     cycle 1.035-1.054 x faster without, medians of 4 runs of 12-16 pairs; within noise at
@@ -142,7 +146,7 @@ def _list_of(i, W, rcl, is_mobile, nbl, cells, rlist, symmetric):
                         return False
                     nbl[i, cnt + 1] = j
                     cnt += 1
-                    if symmetric and is_mobile[j]:
+                    if symmetric and is_mobile[j] and W[j, _MARK] != mark:
                         mj = nbl[j, 0]
                         if mj >= cap:
                             return False
@@ -158,18 +162,25 @@ def _all_lists(W, mobile, rcl, is_mobile, nbl, cells, rlist):
     """Every mobile sphere's list from the references (the list invariant from scratch)."""
     nbl[:, 0] = 0
     for a in range(mobile.shape[0]):
-        if not _list_of(mobile[a], W, rcl, is_mobile, nbl, cells, rlist, False):
+        if not _list_of(mobile[a], W, rcl, is_mobile, nbl, cells, rlist, False, 0.0):
             return False
     return True
 
 
 @njit(cache=True, _nrt=False)
 def _rereference(i, W, rcl, is_mobile, nbl, cells, rlist):
-    """Move sphere i's reference to its position and restore the list invariant."""
-    for b in range(1, nbl[i, 0] + 1):
-        k = nbl[i, b]
-        if is_mobile[k]:
-            _drop_from_list(k, i, nbl)
+    """Move sphere i's reference to its position and restore the list invariant.
+
+    Only the lists of the neighbours that leave or enter i's list change: an old
+    neighbour still in reach of the new reference (the same test, to the bit, as the
+    rebuild's) is marked with a number no other re-reference uses (from i and its count
+    of re-references, exact in float64) and keeps i in its list; one out of reach loses
+    i; the rebuild appends i to the lists of the unmarked ones it finds. Removing i from
+    every old neighbour's list and appending it to every new one's, as earlier versions
+    did, leaves the same sets (the lists' order decides nothing)."""
+    n = W.shape[0]
+    W[i, _NREF] += 1.0
+    mark = W[i, _NREF] * n + (i + 1)
     W[i, _R] = W[i, _X]
     W[i, _R + 1] = W[i, _X + 1]
     W[i, _R + 2] = W[i, _X + 2]
@@ -177,7 +188,24 @@ def _rereference(i, W, rcl, is_mobile, nbl, cells, rlist):
     if c != rcl.cell[i]:
         cell_remove(i, rcl)
         cell_insert(i, c, rcl)
-    return _list_of(i, W, rcl, is_mobile, nbl, cells, rlist, True)
+    lx = rcl.gf[0]
+    ly = rcl.gf[1]
+    hx = 0.5 * lx
+    hy = 0.5 * ly
+    r2 = rlist * rlist
+    x0 = W[i, _R]
+    x1 = W[i, _R + 1]
+    x2 = W[i, _R + 2]
+    for b in range(1, nbl[i, 0] + 1):
+        k = nbl[i, b]
+        dx = min_image(x0 - W[k, _R], hx, lx)
+        dy = min_image(x1 - W[k, _R + 1], hy, ly)
+        dz = x2 - W[k, _R + 2]
+        if dx * dx + dy * dy + dz * dz < r2:
+            W[k, _MARK] = mark
+        elif is_mobile[k]:
+            _drop_from_list(k, i, nbl)
+    return _list_of(i, W, rcl, is_mobile, nbl, cells, rlist, True, mark)
 
 
 @njit(cache=True)
