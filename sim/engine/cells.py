@@ -421,7 +421,9 @@ class NeighbourLists(NamedTuple):
     their cell of ``cl`` (latest first: `cell_insert` puts a sphere at the head), kept
     by `note_cell` with the cell coordinates ``cxyz`` of each sphere. ``par`` is
     ``[skin, skin_z, rmax + 1e-9, 0, skin / 2, skin_z / 2, rmax + 1e-9 + skin_z,
-    (rmax + 1e-9 + skin)^2]``, ``clock`` ``[the last stamp given]``.
+    (rmax + 1e-9 + skin)^2]``, ``clock`` ``[the last stamp given, the last mark given]``;
+    ``mark[j]`` is the mark of the last re-reference that found ``j`` still in reach
+    (`rereference`).
     """
 
     ref: np.ndarray
@@ -432,6 +434,7 @@ class NeighbourLists(NamedTuple):
     cxyz: np.ndarray
     par: np.ndarray
     clock: np.ndarray
+    mark: np.ndarray
 
 
 #: Initial capacity of a neighbour list (`make_lists`); doubled when one fills up.
@@ -539,7 +542,8 @@ def make_lists(pos, cl, rmax, skin, skin_z):
             np.empty(0, dtype=np.int64),
             np.empty((0, 3), dtype=np.int64),
             np.zeros(8),
-            np.zeros(1, dtype=np.int64),
+            np.zeros(2, dtype=np.int64),
+            np.empty(0, dtype=np.int64),
         )
     # cells as wide as the reach in each direction
     reach_xy = rmax + skin + 1e-9
@@ -575,7 +579,8 @@ def make_lists(pos, cl, rmax, skin, skin_z):
     cxyz = np.empty((n, 3), dtype=np.int64)
     for j in range(n):
         _set_cxyz(j, cl, cxyz)
-    return NeighbourLists(ref, rcl, lst, cnt, stamp, cxyz, par, np.zeros(1, dtype=np.int64))
+    clock = np.zeros(2, dtype=np.int64)
+    return NeighbourLists(ref, rcl, lst, cnt, stamp, cxyz, par, clock, np.zeros(n, np.int64))
 
 
 @njit(cache=True)
@@ -587,7 +592,7 @@ def grow_lists(nl, cells):
         lst = np.empty((nl.ref.shape[0], cap), dtype=np.int32)
         if _fill_lists(nl.ref, nl.rcl, lst, nl.cnt, nl.par, cells):
             break
-    return NeighbourLists(nl.ref, nl.rcl, lst, nl.cnt, nl.stamp, nl.cxyz, nl.par, nl.clock)
+    return NeighbourLists(nl.ref, nl.rcl, lst, nl.cnt, nl.stamp, nl.cxyz, nl.par, nl.clock, nl.mark)
 
 
 @njit(cache=True, _nrt=False)
@@ -626,22 +631,25 @@ def must_rereference(i, pos, nl):
 @njit(cache=True, _nrt=False)
 def rereference(i, pos, nl, cells):
     """Sphere ``i``'s reference := its position; its list rebuilt from the cell list of
-    the references and ``i`` removed from / added to its neighbours' lists. Returns
-    ``False`` if a list would overflow (the caller then refills every list with a larger
-    capacity, `grow_lists`, which the updated references make consistent)."""
+    the references, and ``i`` removed from the lists of the neighbours that left it and
+    added to those of the ones that entered it. Returns ``False`` if a list would
+    overflow (the caller then refills every list with a larger capacity, `grow_lists`,
+    which the updated references make consistent).
+
+    An old neighbour still in reach of the new reference (`_in_reach`, the same test to
+    the bit as the rebuild's) gets the re-reference's mark (``nl.mark``, from a counter)
+    and keeps ``i`` in its list; the rebuild appends ``i`` to the lists of the unmarked
+    ones. Removing ``i`` from every old neighbour's list and appending it to every new
+    one's, as earlier versions did, leaves the same sets, and the order of a list decides
+    nothing (`list_gather` sorts by cell rank and stamp, which no two neighbours share)."""
     lst = nl.lst
     cnt = nl.cnt
     ref = nl.ref
     rcl = nl.rcl
+    mark = nl.mark
     cap = lst.shape[1]
-    for a in range(cnt[i]):
-        j = lst[i, a]
-        for b in range(cnt[j]):
-            if lst[j, b] == i:
-                cnt[j] -= 1
-                lst[j, b] = lst[j, cnt[j]]
-                break
-    cnt[i] = 0
+    nl.clock[1] += 1
+    token = nl.clock[1]
     ref[i, 0] = pos[i, 0]
     ref[i, 1] = pos[i, 1]
     ref[i, 2] = pos[i, 2]
@@ -654,6 +662,20 @@ def rereference(i, pos, nl, cells):
     x0 = ref[i, 0]
     x1 = ref[i, 1]
     x2 = ref[i, 2]
+    for a in range(cnt[i]):
+        j = lst[i, a]
+        dx = min_image(x0 - ref[j, 0], hx, lx)
+        dy = min_image(x1 - ref[j, 1], hy, ly)
+        dz = x2 - ref[j, 2]
+        if _in_reach(dx, dy, dz, par):
+            mark[j] = token
+        else:
+            for b in range(cnt[j]):
+                if lst[j, b] == i:
+                    cnt[j] -= 1
+                    lst[j, b] = lst[j, cnt[j]]
+                    break
+    cnt[i] = 0
     nc = _reference_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, par)
     m = 0
     for k in range(nc):
@@ -664,13 +686,17 @@ def rereference(i, pos, nl, cells):
                 dy = min_image(x1 - ref[j, 1], hy, ly)
                 dz = x2 - ref[j, 2]
                 if _in_reach(dx, dy, dz, par):
-                    if m >= cap or cnt[j] >= cap:
+                    if m >= cap:
                         cnt[i] = m
                         return False
                     lst[i, m] = j
                     m += 1
-                    lst[j, cnt[j]] = i
-                    cnt[j] += 1
+                    if mark[j] != token:
+                        if cnt[j] >= cap:
+                            cnt[i] = m
+                            return False
+                        lst[j, cnt[j]] = i
+                        cnt[j] += 1
             j = rcl.nxt[j]
     cnt[i] = m
     return True
