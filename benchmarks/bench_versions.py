@@ -196,6 +196,8 @@ def main(argv: list[str] | None = None) -> None:
         ap.error("--rev is required (the old revision)")
     if args.json is not None and args.json.exists():
         ap.error(f"--json: {args.json} exists; it is not overwritten")
+    if args.json is not None and not args.json.parent.is_dir():
+        ap.error(f"--json: the folder {args.json.parent} does not exist")
     with tempfile.TemporaryDirectory(prefix="bench_versions_") as tmp:
         try:
             roots = {"old": export_sim(args.rev, Path(tmp) / "old")}

@@ -95,6 +95,8 @@ def test_cli_refuses_bad_counts_a_missing_revision_and_an_existing_output(tmp_pa
     out = _cli("--rev", "HEAD", "--json", str(kept))
     assert out.returncode == 2 and "exists; it is not overwritten" in out.stderr
     assert kept.read_text() == "{}"
+    out = _cli("--rev", "HEAD", "--json", str(tmp_path / "no" / "r.json"))
+    assert out.returncode == 2 and "does not exist" in out.stderr
     out = _cli("--rev", "no-such-rev-0123")
     assert out.returncode == 2 and "'no-such-rev-0123'" in out.stderr
 
