@@ -38,29 +38,11 @@ import sys
 import time
 
 import numpy as np
+from sim_baseline import baseline
 
 import sim
 
 restructure_module = importlib.import_module("sim.engine.restructure")
-
-
-def baseline(n: int = 2200, repeats: int = 5) -> tuple[float, float]:
-    rng = np.random.default_rng(0)
-    lx = 10.0
-    pts = rng.uniform(0, 1, size=(n, 3)) * [lx, lx, 20.0]
-    best = math.inf
-    best_cpu = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        c0 = time.process_time()
-        d = pts[:, None, :] - pts[None, :, :]
-        d[..., :2] -= lx * np.round(d[..., :2] / lx)
-        r2 = np.einsum("ijk,ijk->ij", d, d)
-        count = int(np.count_nonzero(r2 < 1.0))
-        best = min(best, time.perf_counter() - t0)
-        best_cpu = min(best_cpu, time.process_time() - c0)
-    assert count >= n
-    return best, best_cpu
 
 
 def mc_throughput(

@@ -11,12 +11,12 @@ tree (or of revision ``--new``). Each runs in processes of its own, alternated (
 then new, old, and so on, so that a drift of the host's load weighs on both alike). A
 process deposits N spheres (cell side ``10 sqrt(N / 2200)``, seed 0), runs one untimed
 cycle (numba's compilation, or its cache), then ``--cycles`` cycles of its revision's
-default `RestructureParams`, each timed right after a baseline pass (`bench_sim.baseline`,
-best of 3). A pair's speed-up is the median ratio (cycle / baseline) of the old code's
-process over that of the new code's; the summary gives the median and range over the
-pairs, and each side's median ratio. It gives the same in seconds too (the median cycle
-time of the old code's process over the new code's), which the baseline's own noise does
-not enter: on a shared host the two can differ by 10 %.
+default `RestructureParams`, each timed right after a baseline pass
+(`sim_baseline.baseline`, best of 3). A pair's speed-up is the median ratio (cycle /
+baseline) of the old code's process over that of the new code's; the summary gives the
+median and range over the pairs, and each side's median ratio. It gives the same in
+seconds too (the median cycle time of the old code's process over the new code's), which
+the baseline's own noise does not enter: on a shared host the two can differ by 10 %.
 
 The revision must have ``sim.deposit(n, lx=, ly=, seed=)``, ``sim.RestructureParams()``
 and ``sim.restructure(p, params, seed=[s, c], return_info=True)`` (every revision since
@@ -41,6 +41,8 @@ import tarfile
 import tempfile
 import time
 from pathlib import Path
+
+from sim_baseline import baseline
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -100,27 +102,6 @@ def speedups(old: list[list[float]], new: list[list[float]]) -> dict:
     }
 
 
-def baseline(n: int = 2200, repeats: int = 3) -> float:
-    """`bench_sim.baseline` (wall seconds): numpy brute-force minimum-image pair distances
-    of 2200 points, best of ``repeats`` (kept here so that a process of an old revision
-    needs nothing but that revision's ``sim``)."""
-    import numpy as np
-
-    rng = np.random.default_rng(0)
-    lx = 10.0
-    pts = rng.uniform(0, 1, size=(n, 3)) * [lx, lx, 20.0]
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        d = pts[:, None, :] - pts[None, :, :]
-        d[..., :2] -= lx * np.round(d[..., :2] / lx)
-        r2 = np.einsum("ijk,ijk->ij", d, d)
-        count = int(np.count_nonzero(r2 < 1.0))
-        best = min(best, time.perf_counter() - t0)
-    assert count >= n
-    return best
-
-
 def child(root: Path, n: int, cycles: int) -> dict:
     """One process's measurement with the ``sim`` found under ``root``."""
     sys.path.insert(0, str(root))
@@ -135,7 +116,7 @@ def child(root: Path, n: int, cycles: int) -> dict:
     p = sim.restructure(p, params, seed=[0, 0])
     ratios, seconds, bases = [], [], []
     for c in range(cycles):
-        b = baseline()
+        b, _cpu = baseline(repeats=3)
         t0 = time.perf_counter()
         p, _info = sim.restructure(p, params, seed=[0, c + 1], return_info=True)
         t = time.perf_counter() - t0

@@ -41,7 +41,7 @@ def test_speedups_are_ratios_of_the_pairs_medians():
 def test_child_times_cycles_against_its_own_baselines(monkeypatch):
     """A process's ratios are its cycles' seconds over the baseline pass before each."""
     passes = iter([0.5, 0.25])
-    monkeypatch.setattr(bench_versions, "baseline", lambda: next(passes))
+    monkeypatch.setattr(bench_versions, "baseline", lambda repeats: (next(passes), 0.0))
     r = bench_versions.child(_PATH.parents[1], 250, 2)
     assert Path(r["sim"]).is_relative_to(_PATH.parents[1].resolve())
     assert r["baselines"] == [0.5, 0.25]
