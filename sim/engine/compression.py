@@ -174,7 +174,8 @@ def _rereference(i, W, rcl, is_mobile, nbl, cells, rlist):
     Only the lists of the neighbours that leave or enter i's list change: an old
     neighbour still in reach of the new reference (the same test, to the bit, as the
     rebuild's) is marked with a number no other re-reference uses (from i and its count
-    of re-references, exact in float64) and keeps i in its list; one out of reach loses
+    of re-references, exact in float64: a counter shared by all spheres would be written
+    by the tiles' threads at once) and keeps i in its list; one out of reach loses
     i; the rebuild appends i to the lists of the unmarked ones it finds. Removing i from
     every old neighbour's list and appending it to every new one's, as earlier versions
     did, leaves the same sets (the lists' order decides nothing)."""
