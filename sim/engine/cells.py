@@ -703,12 +703,32 @@ def rereference(i, pos, nl, cells):
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def list_gather(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec, keys):
-    """`gather` from sphere ``i``'s neighbour list: the same neighbours, displacements
-    and order (sorted by the scan rank of their cell of ``cl`` around the sphere's, then
-    by latest entry into that cell), ``keys`` a scratch array like ``ids``. The point must
-    be sphere ``i``'s position (its cell ``cl.cell[i]``); returns -1 if more than
-    ``ids.shape[0]`` neighbours.
+def scan_key(i, j, nx, ny, cxyz, stamp):
+    """Where the cell scan around sphere ``i`` (`gather`) meets sphere ``j``: the scan
+    rank of ``j``'s cell relative to ``i``'s (``cxyz``: cell coordinates; periodic in x
+    and y on ``nx x ny`` columns), then the latest entry into that cell first (``stamp``,
+    `cell_insert` puts a sphere at the head). Smaller keys come first; no two
+    neighbours of ``i`` share one."""
+    ex = cxyz[j, 0] - cxyz[i, 0]
+    if ex > 1:
+        ex -= nx
+    elif ex < -1:
+        ex += nx
+    ey = cxyz[j, 1] - cxyz[i, 1]
+    if ey > 1:
+        ey -= ny
+    elif ey < -1:
+        ey += ny
+    rank = (ex + 1) * 9 + (ey + 1) * 3 + (cxyz[j, 2] - cxyz[i, 2] + 1)
+    return (rank << 42) + ((1 << 41) - stamp[j])
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def list_scan(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec):
+    """The neighbours of `gather` from sphere ``i``'s neighbour list, and their
+    displacements, in the list's order (`list_gather` puts them in the cell scan's;
+    `scan_key` gives each one's place there). The point must be sphere ``i``'s position;
+    returns -1 if more than ``ids.shape[0]`` neighbours.
 
     The scan is branch-free (each candidate written, the count advanced when it is in
     reach; the minimum image subtracts ``lx``, ``-lx`` or ``0``, which is `min_image` to
@@ -750,28 +770,22 @@ def list_gather(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec, keys):
                 dvec[cnt, 1] = dy
                 dvec[cnt, 2] = dz
                 cnt += 1
+    return cnt
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def list_gather(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec, keys):
+    """`gather` from sphere ``i``'s neighbour list: the same neighbours, displacements
+    and order (`list_scan`, sorted by `scan_key`), ``keys`` a scratch array like
+    ``ids``. The point must be sphere ``i``'s position (its cell ``cl.cell[i]``);
+    returns -1 if more than ``ids.shape[0]`` neighbours."""
+    cnt = list_scan(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec)
     # sort into the cell scan's order (insertion sort: a few neighbours)
     nx = cl.gi[0]
     ny = cl.gi[1]
-    cxyz = nl.cxyz
-    stamp = nl.stamp
-    ix0 = cxyz[i, 0]
-    iy0 = cxyz[i, 1]
-    iz0 = cxyz[i, 2]
     for a in range(cnt):
         j = ids[a]
-        ex = cxyz[j, 0] - ix0
-        if ex > 1:
-            ex -= nx
-        elif ex < -1:
-            ex += nx
-        ey = cxyz[j, 1] - iy0
-        if ey > 1:
-            ey -= ny
-        elif ey < -1:
-            ey += ny
-        rank = (ex + 1) * 9 + (ey + 1) * 3 + (cxyz[j, 2] - iz0 + 1)
-        key = (rank << 42) + ((1 << 41) - stamp[j])
+        key = scan_key(i, j, nx, ny, nl.cxyz, nl.stamp)
         ddx = dvec[a, 0]
         ddy = dvec[a, 1]
         ddz = dvec[a, 2]

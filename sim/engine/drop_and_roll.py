@@ -92,13 +92,14 @@ from .cells import (
     cell_update,
     gather,
     grow_lists,
-    list_gather,
+    list_scan,
     lists_fit,
     make_lists,
     min_image,
     must_rereference,
     note_cell,
     rereference,
+    scan_key,
     wrap,
 )
 from .geometry import (
@@ -156,8 +157,9 @@ class TurnWorkspace(NamedTuple):
 
     - `ids`, `dvec`: neighbour ids and minimum-image displacements ``x_i - x_j``
       (capacity ``NB_CAP``); `cells`: the 27 scanned cells.
-    - `cidx`, `cnrm`: the contacts (index into `ids`, -1 for the floor) and their unit
-      normals (capacity ``MAX_CONTACTS``).
+    - `cidx`, `cnrm`, `ckey`: the contacts (index into `ids`, -1 for the floor), their
+      unit normals and their places in the cell scan (`turn_of`; capacity
+      ``MAX_CONTACTS``).
     - `sidx`, `slam`, `vel`: the support chosen by `cone_select`, its forces, the velocity.
     - `sup_out`: the supporting ids written on stabilisation.
     - `counters`: the ``C_*`` engine counters (int64, ``N_COUNTERS``).
@@ -170,6 +172,7 @@ class TurnWorkspace(NamedTuple):
     cells: np.ndarray
     cidx: np.ndarray
     cnrm: np.ndarray
+    ckey: np.ndarray
     sidx: np.ndarray
     slam: np.ndarray
     vel: np.ndarray
@@ -188,6 +191,7 @@ def make_workspace(n, counters):
         np.empty(27, dtype=np.int64),
         np.empty(MAX_CONTACTS, dtype=np.int64),
         np.empty((MAX_CONTACTS, 3)),
+        np.empty(MAX_CONTACTS, dtype=np.int64),
         np.empty(3, dtype=np.int64),
         np.empty(3),
         np.empty(3),
@@ -250,18 +254,32 @@ def sphere_turn(i, pos, cl, step, ctol, crit, ws):
     ``ws``, a `TurnWorkspace`). The neighbours come from the cell scan (`gather`)."""
     rmax = 1.0 + step + ctol + 1e-9
     nb = gather(i, pos[i, 0], pos[i, 1], pos[i, 2], pos, cl, rmax, ws.ids, ws.dvec, ws.cells)
-    return turn_of(i, nb, pos, cl, step, ctol, crit, ws)
+    # no cell keys: the neighbours come in the cell scan's order
+    return turn_of(i, nb, pos, cl, ws.last_pair[:0], ws.last_hit[:0], step, ctol, crit, ws)
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def turn_of(i, nb, pos, cl, step, ctol, crit, ws):
+def turn_of(i, nb, pos, cl, cxyz, stamp, step, ctol, crit, ws):
     """`sphere_turn` of sphere ``i`` given its ``nb`` neighbours within
-    ``1 + step + ctol + 1e-9`` in ``ws.ids``/``ws.dvec``, in the order of the cell scan
-    (`gather`; ``nb < 0``: the neighbour buffer overflowed)."""
+    ``1 + step + ctol + 1e-9`` in ``ws.ids``/``ws.dvec`` (``nb < 0``: the neighbour
+    buffer overflowed), in the order of the cell scan (`gather`) when ``cxyz`` is empty,
+    in any order otherwise (`sim.engine.cells.list_scan`), ``cxyz`` and ``stamp`` then
+    giving each one's place in the scan (`sim.engine.cells.scan_key`).
+
+    Only the contacts' order, and which sphere stops the motion in an exact tie, depend
+    on the order of the neighbours: the contacts are kept sorted by their places in the
+    scan (the first ``MAX_CONTACTS`` of them), and a tie goes to the earlier place, so
+    that the turn is that of the cell scan's order to the bit, without sorting every
+    neighbour (~10 in reach, ~2 in contact). Everything else is a minimum, or a test
+    over all of them."""
     ids = ws.ids
     dvec = ws.dvec
     cidx = ws.cidx
     cnrm = ws.cnrm
+    ckey = ws.ckey
+    keyed = cxyz.shape[0] > 0
+    nx = cl.gi[0]
+    ny = cl.gi[1]
     sidx = ws.sidx
     sup_out = ws.sup_out
     counters = ws.counters
@@ -280,12 +298,26 @@ def turn_of(i, nb, pos, cl, step, ctol, crit, ws):
     for a in range(nb):
         d2 = dvec[a, 0] ** 2 + dvec[a, 1] ** 2 + dvec[a, 2] ** 2
         dist = math.sqrt(d2)
-        if dist - 1.0 <= ctol and m < MAX_CONTACTS:
-            cidx[m] = a
-            cnrm[m, 0] = dvec[a, 0] / dist
-            cnrm[m, 1] = dvec[a, 1] / dist
-            cnrm[m, 2] = dvec[a, 2] / dist
-            m += 1
+        if dist - 1.0 <= ctol:
+            key = scan_key(i, ids[a], nx, ny, cxyz, stamp) if keyed else a
+            # insert in key order, keeping the first MAX_CONTACTS
+            b = m
+            while b > 0 and ckey[b - 1] > key:
+                if b < MAX_CONTACTS:
+                    ckey[b] = ckey[b - 1]
+                    cidx[b] = cidx[b - 1]
+                    cnrm[b, 0] = cnrm[b - 1, 0]
+                    cnrm[b, 1] = cnrm[b - 1, 1]
+                    cnrm[b, 2] = cnrm[b - 1, 2]
+                b -= 1
+            if b < MAX_CONTACTS:
+                ckey[b] = key
+                cidx[b] = a
+                cnrm[b, 0] = dvec[a, 0] / dist
+                cnrm[b, 1] = dvec[a, 1] / dist
+                cnrm[b, 2] = dvec[a, 2] / dist
+                if m < MAX_CONTACTS:
+                    m += 1
     if x2 - 0.5 <= ctol and m < MAX_CONTACTS:
         cidx[m] = -1
         cnrm[m, 0] = 0.0
@@ -527,6 +559,12 @@ def turn_of(i, nb, pos, cl, step, ctol, crit, ws):
         if th < th_end:
             th_end = th
             hit_a = a
+        elif keyed and th == th_end and hit_a >= 0:
+            # an exact tie goes to the earlier place in the cell scan
+            if scan_key(i, ids[a], nx, ny, cxyz, stamp) < scan_key(
+                i, ids[hit_a], nx, ny, cxyz, stamp
+            ):
+                hit_a = a
     thf = arc_entering_root(p_z, q_z, x2 + c_z - 0.5, th_eps, th_end)
     if thf < th_end:
         th_end = thf
@@ -664,7 +702,6 @@ def _drop_round(
     crit,
     turns_each,
     ws,
-    nkeys,
     resume,
     ahead,
 ):
@@ -700,10 +737,11 @@ def _drop_round(
             full = False
             if use_lists:
                 c_before = cl.cell[i]
-                nb = list_gather(
-                    i, pos[i, 0], pos[i, 1], pos[i, 2], pos, cl, nl, rmax, ws.ids, ws.dvec, nkeys
-                )
-                st = turn_of(i, nb, pos, cl, step, ctol, crit, ws)
+                x0 = pos[i, 0]
+                x1 = pos[i, 1]
+                x2 = pos[i, 2]
+                nb = list_scan(i, x0, x1, x2, pos, cl, nl, rmax, ws.ids, ws.dvec)
+                st = turn_of(i, nb, pos, cl, nl.cxyz, nl.stamp, step, ctol, crit, ws)
                 note_cell(i, c_before, cl, nl)
                 if must_rereference(i, pos, nl):
                     ws.counters[C_REREF] += 1
@@ -793,7 +831,6 @@ def collective_drop(
     rmax = 1.0 + step + ctol + 1e-9
     use_lists = skin > 0.0 and lists_fit(cl, rmax, skin, skin_z)
     nl = make_lists(pos, cl, rmax, skin if use_lists else 0.0, skin_z)
-    nkeys = np.empty(NB_CAP, dtype=np.int64)
     resume = np.zeros(2, dtype=np.int64)
     ahead = use_lists and n >= prefetch_min
     # the active spheres are listed in memory order (sequential reads), and the ties of
@@ -851,7 +888,6 @@ def collective_drop(
             crit,
             turns_each,
             ws,
-            nkeys,
             resume,
             ahead,
         ):
