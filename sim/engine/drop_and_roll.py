@@ -675,10 +675,7 @@ def _prefetch_turns(i1, i2, pos, stable, sup, seen, cl, nl, ws):
     prefetch(ws.last_pair, i2)
     prefetch(cl.cell, i2)
     for a in range(nl.cnt[i1]):
-        j = lst[i1, a]
-        prefetch(pos, j)
-        prefetch(nl.cxyz, j)
-        prefetch(nl.stamp, j)
+        prefetch(pos, lst[i1, a])
 
 
 @njit(cache=True, _nrt=False)
