@@ -415,11 +415,11 @@ class NeighbourLists(NamedTuple):
     re-referenced (`must_rereference`, `rereference`). ``rcl`` is a cell list of the
     references on cells as wide as the reach.
 
-    To give the neighbours in the order of the cell scan of ``cl`` (`gather`: the 27
-    cells in scan order, each from its head), `list_gather` sorts them by the scan rank
-    of their cell relative to the sphere's and then by ``stamp``, the time they entered
-    their cell of ``cl`` (latest first: `cell_insert` puts a sphere at the head), kept
-    by `note_cell` with the cell coordinates ``cxyz`` of each sphere. ``par`` is
+    Where a neighbour comes in the cell scan of ``cl`` (`gather`: the 27 cells in scan
+    order, each from its head) is `scan_key`: the scan rank of its cell relative to the
+    sphere's, then ``stamp``, the time it entered its cell of ``cl`` (latest first:
+    `cell_insert` puts a sphere at the head), kept by `note_cell` with the cell
+    coordinates ``cxyz`` of each sphere; `list_gather` sorts by it. ``par`` is
     ``[skin, skin_z, rmax + 1e-9, 0, skin / 2, skin_z / 2, rmax + 1e-9 + skin_z,
     (rmax + 1e-9 + skin)^2]``, ``clock`` ``[the last stamp given, the last mark given]``;
     ``mark[j]`` is the mark of the last re-reference that found ``j`` still in reach
@@ -641,7 +641,8 @@ def rereference(i, pos, nl, cells):
     and keeps ``i`` in its list; the rebuild appends ``i`` to the lists of the unmarked
     ones. Removing ``i`` from every old neighbour's list and appending it to every new
     one's, as earlier versions did, leaves the same sets, and the order of a list decides
-    nothing (`list_gather` sorts by cell rank and stamp, which no two neighbours share)."""
+    nothing (the turn orders its contacts by `scan_key`, which no two neighbours
+    share)."""
     lst = nl.lst
     cnt = nl.cnt
     ref = nl.ref

@@ -46,10 +46,13 @@ turning sphere. `sequential_deposit` scans the 27 cells around it (`sim.engine.c
 (`sim.engine.cells.NeighbourLists`: ~10 spheres), kept with a skin, ``DROP_SKIN``
 horizontally and ``DROP_SKIN_Z`` vertically: the drop and roll moves spheres mostly
 down, so a tall skin re-references a sphere about every 12th turn (against every 6th with
-the same list length and a round skin of 0.3). The lists return the neighbours of the
-cell scan, in its order (sorted by cell rank and time of entry into the cell), so every
-contact list, first contact and nudge is the same and the packings are bit for bit those
-of the cell scan (tests/sim/engine/test_drop_lists.py compares the two). Boxes narrower
+the same list length and a round skin of 0.3). The lists give the neighbours of the
+cell scan in their own order (`sim.engine.cells.list_scan`) and the turn puts only its
+contacts in the scan's order (`sim.engine.cells.scan_key`: cell rank, then time of
+entry into the cell), so every contact list, first contact and nudge is the same and
+the packings are bit for bit those of the cell scan (tests/sim/engine/test_drop_lists.py
+compares the two). Sorting every neighbour instead, as earlier versions did, made the
+stage 1.02-1.21 x slower at N = 2200 (median 1.07 x of 16 pairs) and 1.08 x at 10^4. Boxes narrower
 than three list cells use the cell scan.
 
 **Kernels without reference counting.** A turn allocates nothing, so `sphere_turn` and
@@ -62,7 +65,7 @@ arithmetic, and so every result, is the same. A kernel so compiled that tried to
 allocate would fail to compile: the flag cannot go wrong silently.
 
 **Kernels inlined into the turn.** The per-turn calls into `sim.engine.cells`
-(`list_gather`, `cell_update`, `note_cell`, `must_rereference`) are compiled into their
+(`list_scan`, `cell_update`, `note_cell`, `must_rereference`) are compiled into their
 callers (numba's ``inline="always"``) rather than called. Each call passed the cell list
 and the neighbour lists, tuples of arrays whose every shape, stride and pointer went
 through memory: called, the stage took 1.08-1.15 x as long at N = 2200 (medians of five

@@ -2,8 +2,11 @@
 neighbours, in the same order, as the cell scan, so that the drop and roll gives the same
 packing bit for bit whatever the skins (deterministic checks, no statistics)."""
 
+import math
+
 import numpy as np
 import pytest
+from numba import njit
 
 import sim
 from sim.engine import cells
@@ -196,3 +199,172 @@ def test_renumbered_spheres_drop_the_same(drop_inputs):
         back = np.where(new[3] >= 0, q[np.maximum(new[3], 0)], new[3])
         assert np.array_equal(back, ref[3][q])
         assert np.array_equal(new[12], ref[12])
+
+
+@njit
+def _seed_numba(s):
+    np.random.seed(s)  # noqa: NPY002 (numba's own generator, which the turns draw from)
+
+
+class _World:
+    """Spheres at ``pos`` on cells of reach ``1 + step + ctol + 1e-9`` and neighbour
+    lists on them; turns sphere ``i`` from the cell scan or from its shuffled list."""
+
+    def __init__(self, pos, lx, ly, step=0.3, ctol=1e-6, crit=dr.CRIT_CONE):
+        self.pos = np.array(pos, dtype=np.float64)
+        self.step, self.ctol, self.crit = step, ctol, crit
+        self.rmax = 1.0 + step + ctol + 1e-9
+        z = self.pos[:, 2]
+        self.gi, self.gf = cells.make_grid(lx, ly, z.min() - 0.5, z.max() + 1.0, self.rmax)
+        self.cl = cells.build_cells(self.pos, np.ones(len(self.pos), bool), self.gi, self.gf)
+        self.nl = cells.make_lists(self.pos, self.cl, self.rmax, 0.1, 0.3)
+
+    def _ws(self, history):
+        ws = dr.make_workspace(len(self.pos), np.zeros(dr.N_COUNTERS, dtype=np.int64))
+        if history is not None:
+            i, hit, pair = history
+            ws.last_hit[i] = hit
+            ws.last_pair[i] = pair
+        return ws
+
+    def by_scan(self, i, history=None):
+        pos = self.pos.copy()
+        cl = cells.CellList(*[np.array(x) for x in self.cl])
+        ws = self._ws(history)
+        _seed_numba(5)
+        st = dr.sphere_turn(i, pos, cl, self.step, self.ctol, self.crit, ws)
+        return st, pos, ws
+
+    def by_list(self, i, perm, history=None):
+        pos = self.pos.copy()
+        cl = cells.CellList(*[np.array(x) for x in self.cl])
+        ws = self._ws(history)
+        x = pos[i]
+        nb = cells.list_scan(i, x[0], x[1], x[2], pos, cl, self.nl, self.rmax, ws.ids, ws.dvec)
+        p = perm(nb)
+        ws.ids[:nb] = ws.ids[:nb][p]
+        ws.dvec[:nb] = ws.dvec[:nb][p]
+        _seed_numba(5)
+        st = dr.turn_of(
+            i, nb, pos, cl, self.nl.cxyz, self.nl.stamp, self.step, self.ctol, self.crit, ws
+        )
+        return st, pos, ws
+
+
+def _same_turn(a, b):
+    (sa, pa, wa), (sb, pb, wb) = a, b
+    assert sa == sb
+    assert pa.tobytes() == pb.tobytes()
+    if sa in (dr.ST_STABLE, dr.ST_STABLE_TRIANGLE):
+        assert np.array_equal(wa.sup_out, wb.sup_out)
+    assert np.array_equal(wa.last_hit, wb.last_hit)
+    assert np.array_equal(wa.last_pair, wb.last_pair)
+    assert np.array_equal(wa.counters, wb.counters)
+
+
+@pytest.mark.parametrize("crit", [dr.CRIT_CONE, dr.CRIT_TRIANGLE], ids=["cone", "triangle"])
+def test_turn_on_neighbours_in_any_order_is_the_cell_scan_turn(drop_inputs, crit):
+    """`turn_of` given the neighbours in a random order, with their places in the scan
+    (`sim.engine.cells.scan_key`), takes the turn of the cell scan's order to the bit:
+    every sphere of a packing halfway through a drop and roll (spheres at rest on their
+    contacts, others falling or rolling), each with a history (the roll it might have
+    come from), in five random orders."""
+    rng = np.random.default_rng(17)
+    args = _copy(drop_inputs[1])
+    args[9] = 6  # rounds: stop halfway
+    args[12] = np.zeros(dr.N_COUNTERS, dtype=np.int64)
+    dr.collective_drop(*args)
+    pos, is_base, step, ctol = args[0], args[1], args[6], args[7]
+    lx, ly = args[5].gf[0], args[5].gf[1]
+    w = _World(pos, lx, ly, step=step, ctol=ctol, crit=crit)
+    statuses = set()
+    contacts = []
+    for i in np.flatnonzero(~is_base):
+        history = None
+        x = w.pos[i]
+        ids = np.empty(dr.NB_CAP, dtype=np.int64)
+        dv = np.empty((dr.NB_CAP, 3))
+        nb = cells.list_scan(i, x[0], x[1], x[2], w.pos, w.cl, w.nl, w.rmax, ids, dv)
+        if nb >= 3:
+            history = (i, int(ids[2]), (int(ids[0]), int(ids[1])))
+        ref = w.by_scan(i, history)
+        statuses.add(ref[0])
+        contacts.append(int(np.sum(np.linalg.norm(dv[: max(nb, 0)], axis=1) - 1.0 <= ctol)))
+        for _ in range(5):
+            _same_turn(ref, w.by_list(i, rng.permutation, history))
+    assert {dr.ST_MOVED, dr.ST_STABLE} <= statuses
+    assert np.mean(np.array(contacts) >= 2) > 0.3  # orders of contacts were tested
+
+
+def _crowded():
+    """A sphere touching 12 spheres (the kissing arrangement of a face-centred cubic
+    lattice, each pushed out by less than the contact tolerance) above the floor."""
+    rng = np.random.default_rng(4)
+    c = np.array([4.0, 4.0, 3.0])
+    v = np.array(
+        [p for p in np.ndindex(3, 3, 3) if sum(abs(np.array(p) - 1)) == 2], dtype=float
+    )
+    v = (v - 1.0) / math.sqrt(2.0)
+    out = c + v * (1.0 + rng.uniform(1e-9, 5e-7, size=(12, 1)))
+    return np.vstack([out, c[None, :]])
+
+
+@pytest.mark.parametrize("order", ["given", "reversed", "random"])
+def test_more_contacts_than_kept_are_kept_in_scan_order(order):
+    """Of 12 contacts the turn keeps `MAX_CONTACTS` (8), the first 8 of the cell scan's
+    order whatever the order the neighbours come in: the same support, to the bit."""
+    w = _World(_crowded(), 8.0, 8.0)
+    i = len(w.pos) - 1
+    rng = np.random.default_rng(8)
+    perms = {
+        "given": lambda n: np.arange(n),
+        "reversed": lambda n: np.arange(n)[::-1],
+        "random": rng.permutation,
+    }
+    ref = w.by_scan(i)
+    assert ref[0] == dr.ST_STABLE
+    for _ in range(5):
+        _same_turn(ref, w.by_list(i, perms[order]))
+
+
+def _tied_roll(with_c=True, with_d=True):
+    """A sphere rolling on two touching spheres whose axis is along x, towards two
+    spheres mirror images of each other in the plane of the roll (x = 6 exactly): the
+    arc meets both at the same angle, to the bit."""
+    z0 = 2.0
+    a = [5.5, 6.0, z0]
+    b = [6.5, 6.0, z0]
+    h = 0.3
+    top = [6.0, 6.0 + h, z0 + math.sqrt(0.75 - h * h)]
+    # where the roll has turned by 0.1 rad about the axis
+    r = math.sqrt(0.75)
+    ang = math.atan2(top[2] - z0, top[1] - 6.0) - 0.1
+    p = np.array([6.0, 6.0 + r * math.cos(ang), z0 + r * math.sin(ang)])
+    t = np.array([0.0, math.sin(ang), -math.cos(ang)])  # direction of motion
+    e = 0.625
+    lateral = math.sqrt(1.0 - e * e)
+    side = t * lateral * 0.8 + np.array([0.0, 0.0, -1.0]) * lateral * 0.6
+    c = p + np.array([-e, 0.0, 0.0]) + side
+    d = p + np.array([e, 0.0, 0.0]) + side
+    d[1:] = c[1:]
+    pos = [a, b] + ([list(c)] if with_c else []) + ([list(d)] if with_d else []) + [top]
+    return pos
+
+
+def test_an_exact_tie_of_first_contacts_goes_to_the_earlier_place_in_the_scan():
+    """Two spheres met at the same angle (mirror images): the one of the two found first
+    in the cell scan stops the roll (recorded as its history), whatever the order of the
+    neighbours."""
+    only_c = _World(_tied_roll(with_d=False), 12.0, 12.0)
+    only_d = _World(_tied_roll(with_c=False), 12.0, 12.0)
+    sc, pc, wc = only_c.by_scan(3)
+    sd, pd, wd = only_d.by_scan(3)
+    assert sc == sd == dr.ST_MOVED
+    assert wc.last_hit[3] == 2 and wd.last_hit[3] == 2  # each one alone stops the roll
+    assert pc[3].tobytes() == pd[3].tobytes()  # at the same angle, to the bit
+    w = _World(_tied_roll(), 12.0, 12.0)
+    i = 4
+    ref = w.by_scan(i)
+    assert ref[2].last_hit[i] in (2, 3)
+    for perm in (lambda n: np.arange(n), lambda n: np.arange(n)[::-1]):
+        _same_turn(ref, w.by_list(i, perm))
