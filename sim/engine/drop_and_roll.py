@@ -59,7 +59,7 @@ than three list cells use the cell scan.
 every kernel it calls (here, in `sim.engine.cells` and `sim.engine.geometry`) are compiled
 with numba's ``_nrt=False``: with the runtime's reference counting on, each call of a
 kernel not inlined increfs every array it receives on entry and decrefs it on exit
-(`sphere_turn` alone 22 arrays: the `TurnWorkspace`, the `CellList`, the positions),
+(`sphere_turn` alone some 20 arrays: the `TurnWorkspace`, the `CellList`, the positions),
 about 50 atomic pairs per turn and a quarter of the drop and roll's time. The
 arithmetic, and so every result, is the same. A kernel so compiled that tried to
 allocate would fail to compile: the flag cannot go wrong silently.
