@@ -133,27 +133,34 @@ def _list_of(i, W, rcl, is_mobile, nbl, cells, rlist, symmetric, mark):
     x2 = W[i, _R + 2]
     nc = neighbour_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, rlist)
     cnt = 0
+    # branch-free: every candidate written at the end of the list, the count advanced
+    # when it is in reach (the minimum image as `min_image`, to the bit)
     for k in range(nc):
         j = rcl.head[cells[k]]
         while j >= 0:
-            if j != i:
-                dx = min_image(x0 - W[j, _R], hx, lx)
-                dy = min_image(x1 - W[j, _R + 1], hy, ly)
-                dz = x2 - W[j, _R + 2]
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 < r2:
-                    if cnt >= cap:
-                        return False
-                    nbl[i, cnt + 1] = j
-                    cnt += 1
-                    if symmetric and is_mobile[j] and W[j, _MARK] != mark:
-                        mj = nbl[j, 0]
-                        if mj >= cap:
-                            return False
-                        nbl[j, mj + 1] = i
-                        nbl[j, 0] = mj + 1
+            dx = x0 - W[j, _R]
+            dx -= lx if dx > hx else (-lx if dx < -hx else 0.0)
+            dy = x1 - W[j, _R + 1]
+            dy -= ly if dy > hy else (-ly if dy < -hy else 0.0)
+            dz = x2 - W[j, _R + 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            inr = (d2 < r2) & (j != i)
+            if cnt < cap:
+                nbl[i, cnt + 1] = j
+                cnt += inr
+            elif inr:
+                return False
             j = rcl.nxt[j]
     nbl[i, 0] = cnt
+    if symmetric:
+        for b in range(1, cnt + 1):
+            j = nbl[i, b]
+            if is_mobile[j] and W[j, _MARK] != mark:
+                mj = nbl[j, 0]
+                if mj >= cap:
+                    return False
+                nbl[j, mj + 1] = i
+                nbl[j, 0] = mj + 1
     return True
 
 
