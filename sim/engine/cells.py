@@ -462,6 +462,16 @@ def _in_reach(dx, dy, dz, par):
     return q * q + w * w <= par[2] * par[2]
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def _in_reach_flat(dx, dy, dz, par):
+    """`_in_reach` without branches (the same result, to the bit)."""
+    h2 = dx * dx + dy * dy
+    adz = abs(dz)
+    q = max(math.sqrt(h2) - par[0], 0.0)
+    w = max(adz - par[1], 0.0)
+    return (adz <= par[6]) & (h2 <= par[7]) & (q * q + w * w <= par[2] * par[2])
+
+
 @njit(cache=True, _nrt=False)
 def _reference_cells(x0, x1, x2, gi, gf, out, par):
     """`neighbour_cells` of the references' grid, keeping the cells that can hold a
@@ -679,27 +689,32 @@ def rereference(i, pos, nl, cells):
     cnt[i] = 0
     nc = _reference_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, par)
     m = 0
+    # branch-free: every candidate written at the end of the list, the count advanced
+    # when it is in reach (`_in_reach` and `min_image`, to the bit)
     for k in range(nc):
         j = rcl.head[cells[k]]
         while j >= 0:
-            if j != i:
-                dx = min_image(x0 - ref[j, 0], hx, lx)
-                dy = min_image(x1 - ref[j, 1], hy, ly)
-                dz = x2 - ref[j, 2]
-                if _in_reach(dx, dy, dz, par):
-                    if m >= cap:
-                        cnt[i] = m
-                        return False
-                    lst[i, m] = j
-                    m += 1
-                    if mark[j] != token:
-                        if cnt[j] >= cap:
-                            cnt[i] = m
-                            return False
-                        lst[j, cnt[j]] = i
-                        cnt[j] += 1
+            dx = x0 - ref[j, 0]
+            dx -= lx if dx > hx else (-lx if dx < -hx else 0.0)
+            dy = x1 - ref[j, 1]
+            dy -= ly if dy > hy else (-ly if dy < -hy else 0.0)
+            dz = x2 - ref[j, 2]
+            inr = _in_reach_flat(dx, dy, dz, par) & (j != i)
+            if m < cap:
+                lst[i, m] = j
+                m += inr
+            elif inr:
+                cnt[i] = m
+                return False
             j = rcl.nxt[j]
     cnt[i] = m
+    for a in range(m):
+        j = lst[i, a]
+        if mark[j] != token:
+            if cnt[j] >= cap:
+                return False
+            lst[j, cnt[j]] = i
+            cnt[j] += 1
     return True
 
 
