@@ -518,19 +518,24 @@ def _fill_lists(nl_ref, rcl, lst, cnt, par, cells):
         x1 = nl_ref[i, 1]
         x2 = nl_ref[i, 2]
         nc = _reference_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, par)
+        m = 0
+        # branch-free, as in `rereference`
         for k in range(nc):
             j = rcl.head[cells[k]]
             while j >= 0:
-                if j != i:
-                    dx = min_image(x0 - nl_ref[j, 0], hx, lx)
-                    dy = min_image(x1 - nl_ref[j, 1], hy, ly)
-                    dz = x2 - nl_ref[j, 2]
-                    if _in_reach(dx, dy, dz, par):
-                        if cnt[i] >= cap:
-                            return False
-                        lst[i, cnt[i]] = j
-                        cnt[i] += 1
+                dx = x0 - nl_ref[j, 0]
+                dx -= lx if dx > hx else (-lx if dx < -hx else 0.0)
+                dy = x1 - nl_ref[j, 1]
+                dy -= ly if dy > hy else (-ly if dy < -hy else 0.0)
+                dz = x2 - nl_ref[j, 2]
+                inr = _in_reach_flat(dx, dy, dz, par) & (j != i)
+                if m < cap:
+                    lst[i, m] = j
+                    m += inr
+                elif inr:
+                    return False
                 j = rcl.nxt[j]
+        cnt[i] = m
     return True
 
 
