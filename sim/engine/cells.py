@@ -99,6 +99,14 @@ def min_image(d, half, length):
     return d
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def min_image_flat(d, half, length):
+    """`min_image` without branches, for scans over candidates of which an unpredictable
+    share is in reach: subtracts ``length``, ``-length`` or ``0`` (selects), the same
+    value to the bit, signed zeros included."""
+    return d - (length if d > half else (-length if d < -half else 0.0))
+
+
 @njit(cache=True, _nrt=False)
 def cell_index(x, y, z, gi, gf):
     nx, ny, nz = gi[0], gi[1], gi[2]
@@ -419,7 +427,7 @@ class NeighbourLists(NamedTuple):
     order, each from its head) is `scan_key`: the scan rank of its cell relative to the
     sphere's, then ``stamp``, the time it entered its cell of ``cl`` (latest first:
     `cell_insert` puts a sphere at the head), kept by `note_cell` with the cell
-    coordinates ``cxyz`` of each sphere; `list_gather` sorts by it. ``par`` is
+    coordinates ``cxyz`` of each sphere. ``par`` is
     ``[skin, skin_z, rmax + 1e-9, 0, skin / 2, skin_z / 2, rmax + 1e-9 + skin_z,
     (rmax + 1e-9 + skin)^2]``, ``clock`` ``[the last stamp given, the last mark given]``;
     ``mark[j]`` is the mark of the last re-reference that found ``j`` still in reach
@@ -453,18 +461,10 @@ def lists_fit(cl, rmax, skin, skin_z):
 @njit(cache=True, inline="always", _nrt=False)
 def _in_reach(dx, dy, dz, par):
     """Whether references ``(dx, dy, dz)`` apart are neighbours: the distance ``rmax``
-    widened by ``skin`` horizontally and ``skin_z`` vertically (``par``)."""
-    h2 = dx * dx + dy * dy
-    if abs(dz) > par[6] or h2 > par[7]:
-        return False
-    q = max(math.sqrt(h2) - par[0], 0.0)
-    w = max(abs(dz) - par[1], 0.0)
-    return q * q + w * w <= par[2] * par[2]
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def _in_reach_flat(dx, dy, dz, par):
-    """`_in_reach` without branches (the same result, to the bit)."""
+    widened by ``skin`` horizontally and ``skin_z`` vertically (``par``). Without
+    branches (the rebuilds test candidates of which an unpredictable share is in reach);
+    the bounds ``par[6]``, ``par[7]`` give the result of the test that returned early
+    beyond them, to the bit."""
     h2 = dx * dx + dy * dy
     adz = abs(dz)
     q = max(math.sqrt(h2) - par[0], 0.0)
@@ -502,39 +502,44 @@ def _reference_cells(x0, x1, x2, gi, gf, out, par):
     return k
 
 
-@njit(cache=True)
-def _fill_lists(nl_ref, rcl, lst, cnt, par, cells):
-    """Every list from the references (``False`` if one would exceed the capacity)."""
-    n = nl_ref.shape[0]
+@njit(cache=True, inline="always", _nrt=False)
+def _reach_scan(i, x0, x1, x2, ref, rcl, lst, par, cells):
+    """Sphere ``i``'s list rebuilt from the references' cells around the point: every
+    ``j != i`` in reach (`_in_reach`) written into ``lst[i]``, in the cells' order.
+    Branch-free: each candidate is written at the end of the list and the count advanced
+    when it is in reach. Returns the count, or -1 when one in reach does not fit."""
     cap = lst.shape[1]
     lx = rcl.gf[0]
     ly = rcl.gf[1]
     hx = 0.5 * lx
     hy = 0.5 * ly
+    nc = _reference_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, par)
+    m = 0
+    for k in range(nc):
+        j = rcl.head[cells[k]]
+        while j >= 0:
+            dx = min_image_flat(x0 - ref[j, 0], hx, lx)
+            dy = min_image_flat(x1 - ref[j, 1], hy, ly)
+            inr = _in_reach(dx, dy, x2 - ref[j, 2], par) & (j != i)
+            if m < cap:
+                lst[i, m] = j
+                m += inr
+            elif inr:
+                return -1
+            j = rcl.nxt[j]
+    return m
+
+
+@njit(cache=True)
+def _fill_lists(nl_ref, rcl, lst, cnt, par, cells):
+    """Every list from the references (``False`` if one would exceed the capacity)."""
+    n = nl_ref.shape[0]
     for i in range(n):
         cnt[i] = 0
     for i in range(n):
-        x0 = nl_ref[i, 0]
-        x1 = nl_ref[i, 1]
-        x2 = nl_ref[i, 2]
-        nc = _reference_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, par)
-        m = 0
-        # branch-free, as in `rereference`
-        for k in range(nc):
-            j = rcl.head[cells[k]]
-            while j >= 0:
-                dx = x0 - nl_ref[j, 0]
-                dx -= lx if dx > hx else (-lx if dx < -hx else 0.0)
-                dy = x1 - nl_ref[j, 1]
-                dy -= ly if dy > hy else (-ly if dy < -hy else 0.0)
-                dz = x2 - nl_ref[j, 2]
-                inr = _in_reach_flat(dx, dy, dz, par) & (j != i)
-                if m < cap:
-                    lst[i, m] = j
-                    m += inr
-                elif inr:
-                    return False
-                j = rcl.nxt[j]
+        m = _reach_scan(i, nl_ref[i, 0], nl_ref[i, 1], nl_ref[i, 2], nl_ref, rcl, lst, par, cells)
+        if m < 0:
+            return False
         cnt[i] = m
     return True
 
@@ -692,26 +697,9 @@ def rereference(i, pos, nl, cells):
                     lst[j, b] = lst[j, cnt[j]]
                     break
     cnt[i] = 0
-    nc = _reference_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, par)
-    m = 0
-    # branch-free: every candidate written at the end of the list, the count advanced
-    # when it is in reach (`_in_reach` and `min_image`, to the bit)
-    for k in range(nc):
-        j = rcl.head[cells[k]]
-        while j >= 0:
-            dx = x0 - ref[j, 0]
-            dx -= lx if dx > hx else (-lx if dx < -hx else 0.0)
-            dy = x1 - ref[j, 1]
-            dy -= ly if dy > hy else (-ly if dy < -hy else 0.0)
-            dz = x2 - ref[j, 2]
-            inr = _in_reach_flat(dx, dy, dz, par) & (j != i)
-            if m < cap:
-                lst[i, m] = j
-                m += inr
-            elif inr:
-                cnt[i] = m
-                return False
-            j = rcl.nxt[j]
+    m = _reach_scan(i, x0, x1, x2, ref, rcl, lst, par, cells)
+    if m < 0:
+        return False
     cnt[i] = m
     for a in range(m):
         j = lst[i, a]
@@ -747,13 +735,12 @@ def scan_key(i, j, nx, ny, cxyz, stamp):
 @njit(cache=True, inline="always", _nrt=False)
 def list_scan(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec):
     """The neighbours of `gather` from sphere ``i``'s neighbour list, and their
-    displacements, in the list's order (`list_gather` puts them in the cell scan's;
-    `scan_key` gives each one's place there). The point must be sphere ``i``'s position;
-    returns -1 if more than ``ids.shape[0]`` neighbours.
+    displacements, in the list's order (`scan_key` gives each one's place in the cell
+    scan's). The point must be sphere ``i``'s position; returns -1 if more than
+    ``ids.shape[0]`` neighbours.
 
     The scan is branch-free (each candidate written, the count advanced when it is in
-    reach; the minimum image subtracts ``lx``, ``-lx`` or ``0``, which is `min_image` to
-    the bit, signed zeros included), so that it is not limited by mispredictions."""
+    reach; `min_image_flat`), so that it is not limited by mispredictions."""
     lx = cl.gf[0]
     ly = cl.gf[1]
     hx = 0.5 * lx
@@ -766,10 +753,8 @@ def list_scan(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec):
     if ln < cap:
         for a in range(ln):
             j = lst[i, a]
-            dx = x0 - pos[j, 0]
-            dx -= lx if dx > hx else (-lx if dx < -hx else 0.0)
-            dy = x1 - pos[j, 1]
-            dy -= ly if dy > hy else (-ly if dy < -hy else 0.0)
+            dx = min_image_flat(x0 - pos[j, 0], hx, lx)
+            dy = min_image_flat(x1 - pos[j, 1], hy, ly)
             dz = x2 - pos[j, 2]
             d2 = dx * dx + dy * dy + dz * dz
             ids[cnt] = j
@@ -791,36 +776,4 @@ def list_scan(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec):
                 dvec[cnt, 1] = dy
                 dvec[cnt, 2] = dz
                 cnt += 1
-    return cnt
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def list_gather(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec, keys):
-    """`gather` from sphere ``i``'s neighbour list: the same neighbours, displacements
-    and order (`list_scan`, sorted by `scan_key`), ``keys`` a scratch array like
-    ``ids``. The point must be sphere ``i``'s position (its cell ``cl.cell[i]``);
-    returns -1 if more than ``ids.shape[0]`` neighbours."""
-    cnt = list_scan(i, x0, x1, x2, pos, cl, nl, rmax, ids, dvec)
-    # sort into the cell scan's order (insertion sort: a few neighbours)
-    nx = cl.gi[0]
-    ny = cl.gi[1]
-    for a in range(cnt):
-        j = ids[a]
-        key = scan_key(i, j, nx, ny, nl.cxyz, nl.stamp)
-        ddx = dvec[a, 0]
-        ddy = dvec[a, 1]
-        ddz = dvec[a, 2]
-        b = a
-        while b > 0 and keys[b - 1] > key:
-            keys[b] = keys[b - 1]
-            ids[b] = ids[b - 1]
-            dvec[b, 0] = dvec[b - 1, 0]
-            dvec[b, 1] = dvec[b - 1, 1]
-            dvec[b, 2] = dvec[b - 1, 2]
-            b -= 1
-        keys[b] = key
-        ids[b] = j
-        dvec[b, 0] = ddx
-        dvec[b, 1] = ddy
-        dvec[b, 2] = ddz
     return cnt

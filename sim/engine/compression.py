@@ -72,6 +72,7 @@ from .cells import (
     cell_remove,
     empty_cells,
     min_image,
+    min_image_flat,
     neighbour_cells,
     wrap_coord,
 )
@@ -134,14 +135,12 @@ def _list_of(i, W, rcl, is_mobile, nbl, cells, rlist, symmetric, mark):
     nc = neighbour_cells(x0, x1, x2, rcl.gi, rcl.gf, cells, rlist)
     cnt = 0
     # branch-free: every candidate written at the end of the list, the count advanced
-    # when it is in reach (the minimum image as `min_image`, to the bit)
+    # when it is in reach (`min_image_flat`: `min_image` to the bit)
     for k in range(nc):
         j = rcl.head[cells[k]]
         while j >= 0:
-            dx = x0 - W[j, _R]
-            dx -= lx if dx > hx else (-lx if dx < -hx else 0.0)
-            dy = x1 - W[j, _R + 1]
-            dy -= ly if dy > hy else (-ly if dy < -hy else 0.0)
+            dx = min_image_flat(x0 - W[j, _R], hx, lx)
+            dy = min_image_flat(x1 - W[j, _R + 1], hy, ly)
             dz = x2 - W[j, _R + 2]
             d2 = dx * dx + dy * dy + dz * dz
             inr = (d2 < r2) & (j != i)

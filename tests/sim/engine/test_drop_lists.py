@@ -86,8 +86,9 @@ def _brute_lists(ref, gf, par):
 
 def test_list_gather_matches_gather_after_moves():
     """Random small moves of random spheres (re-referencing as the drop and roll does):
-    after each batch every sphere's `list_gather` equals its `gather` (ids, displacements
-    to the bit, order) and the lists equal the brute-force ones."""
+    after each batch every sphere's `list_scan`, put in order by `scan_key`, equals its
+    `gather` (ids, displacements to the bit, order) and the lists equal the brute-force
+    ones."""
     rng = np.random.default_rng(7)
     p = sim.deposit(300, lx=5.0, ly=5.0, seed=1)
     pos = np.array(p.wrapped_points())
@@ -100,7 +101,6 @@ def test_list_gather_matches_gather_after_moves():
     dv0 = np.empty((dr.NB_CAP, 3))
     ids1 = np.empty_like(ids0)
     dv1 = np.empty_like(dv0)
-    keys = np.empty_like(ids0)
     scratch = np.empty(27, dtype=np.int64)
     rerefs = 0
     for _batch in range(6):
@@ -119,10 +119,13 @@ def test_list_gather_matches_gather_after_moves():
             assert set(nl.lst[i, : nl.cnt[i]]) == brute[i]
             x = pos[i]
             n0 = cells.gather(i, x[0], x[1], x[2], pos, cl, rmax, ids0, dv0, scratch)
-            n1 = cells.list_gather(i, x[0], x[1], x[2], pos, cl, nl, rmax, ids1, dv1, keys)
+            n1 = cells.list_scan(i, x[0], x[1], x[2], pos, cl, nl, rmax, ids1, dv1)
             assert n1 == n0
-            assert np.array_equal(ids1[:n1], ids0[:n0])
-            assert dv1[:n1].tobytes() == dv0[:n0].tobytes()
+            keys = [cells.scan_key(i, j, gi[0], gi[1], nl.cxyz, nl.stamp) for j in ids1[:n1]]
+            assert len(set(keys)) == n1
+            o = np.argsort(keys)
+            assert np.array_equal(ids1[:n1][o], ids0[:n0])
+            assert dv1[:n1][o].tobytes() == dv0[:n0].tobytes()
     assert rerefs > 100
 
 
