@@ -223,8 +223,9 @@ def cycles_only(n: int, cycles: int, params: sim.RestructureParams, seed: int) -
 
 
 def parallel_chains(n: int, cycles: int, extra: list[str]) -> tuple[float, float]:
-    """Cycles per second of one chain alone, and of two chains run at once in two
-    processes (both cores): the throughput of chains in parallel, the way
+    """Cycles per second of one chain alone (the faster of a run before and one after
+    the pair), and of two chains run at once in two processes (both cores): the
+    throughput of chains in parallel, the way
     `bridgestat simulate --workers 2`, `run_ensemble` and `bridgestat study --workers 2`
     use the machine."""
 
@@ -237,10 +238,14 @@ def parallel_chains(n: int, cycles: int, extra: list[str]) -> tuple[float, float
         out, _ = pr.communicate()
         return json.loads(out.strip().splitlines()[-1])
 
-    one = result(launch(1))
+    before = result(launch(1))
     pair = [launch(1), launch(2)]  # each times its own cycles (not start-up, deposit)
     both = [result(pr) for pr in pair]
-    rate_one = one["cycles"] / one["wall"]
+    after = result(launch(1))
+    # one chain alone, before and after the pair: the faster of the two, the one the
+    # host's other tenants slowed the least (a single slowed run made two chains look
+    # up to 2.4 x as fast as one)
+    rate_one = max(r["cycles"] / r["wall"] for r in (before, after))
     rate_two = sum(r["cycles"] / r["wall"] for r in both)
     return rate_one, rate_two
 
