@@ -42,8 +42,9 @@ same proposal and acceptance, restricted to the sphere's tile, with a random shi
 the tiling every ``tile_sweeps`` sweeps; the tiles of one colour run on several threads,
 and every tile draws from its own stream, so the result does not depend on the thread
 count. A tile's positions, references and lists stay in cache instead of each trial
-missing it, for ``tile_sweeps`` sweeps per draw of the tiling. With at most ``block``
-mobile spheres (or a box too narrow for two tiles per side) the trial sphere is drawn
+missing it, for ``tile_sweeps`` sweeps per draw of the tiling. A box too narrow for tiles is cut
+into slabs of whole cell layers instead. With at most ``block`` mobile spheres (or a
+box too narrow for tiles and too low for two slabs) the trial sphere is drawn
 uniformly among all of them, on one thread, from the stage's stream.
 
 **Memory layout.** Each sphere's position and reference sit in one 64-byte row of a
@@ -289,7 +290,7 @@ def mc_compress(
     from .domains import mc_compress_tiled, tile_layout, tile_spheres
 
     per_tile = None if block is None else tile_spheres(block, tile_size)
-    if per_tile is not None and nm > block and tile_layout(gi, nm, per_tile) != (1, 1):
+    if per_tile is not None and nm > block and tile_layout(gi, nm, per_tile) != (1, 1, 1):
         if legacy:
             raise ValueError(
                 "mc_compress: the tiles (more mobile spheres than block) draw from "

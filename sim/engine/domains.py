@@ -11,8 +11,22 @@ give tiles of at most about ``min(mc_block, mc_tile_size)`` spheres (`tile_layou
 the parity of its two indices, so two tiles of one colour are separated by at least
 one tile of another colour.
 
+**Slabs.** A box too narrow for tiles (``tx = ty = 1``: the paper's 10 x 10 d cell has 7
+columns a side, and two tiles of one colour need 16) is cut instead into ``tz`` slabs
+of whole cell layers, ``tz`` 1 or even, each at least `MIN_TILE_CELLS` layers thick,
+as few as give slabs of at most about ``min(mc_block, mc_tile_size)`` spheres (the
+spheres spread evenly over the grid's layers): ``mc_block = 1024`` cuts the ~22 layers
+of a 2200-sphere cycle into 4 slabs, two colours of two. The layers are numbered as
+`sim.engine.cells.cell_index` numbers them, clipped to the grid (a sphere above the
+grid's top is in its top layer), and a tiling's shift is cyclic in z as in x and y: a
+slab may hold the top layers and the bottom ones, which no move joins. Slabs keep
+every property below; the MC of a 2200-sphere cycle on 4 slabs took 37-48 ms on two
+threads against 56-61 ms on one and 54-60 ms with the uniform choice (alternated in
+one process), for 0.35 % of the trials lost at the slabs' faces.
+
 **A tiling, and its sweeps.** A random shift of the tiling by whole cells (``0 <= sx
-< nx``, ``0 <= sy < ny``) and a random order of the colours are drawn from the stage's
+< nx``, ``0 <= sy < ny``, and ``0 <= sz < nz`` for slabs; each drawn only for a side
+cut in more than one) and a random order of the colours are drawn from the stage's
 master stream. Each mobile sphere belongs to the tile holding its centre when the
 tiling is drawn; a tile of ``n_T`` spheres then gets ``k n_T`` trials, ``k`` =
 `sim.RestructureParams.mc_tile_sweeps` sweeps' worth, each a sphere of that tile drawn
@@ -102,10 +116,11 @@ MIN_TILE_CELLS = 4
 
 
 def tiles_per_side(ncells: int, want: float) -> int:
-    """Tiles along one side of ``ncells`` cell columns: 1 when ``ncells <= want``, else
-    the fewest even number of tiles at most ``want`` columns wide, fewer where tiles
-    would be narrower than `MIN_TILE_CELLS` (down to 1). Tiles no wider than asked keep
-    a tile's rows within the caches (`tile_layout`)."""
+    """Tiles along one side of ``ncells`` cell columns (or slabs across ``ncells`` cell
+    layers): 1 when ``ncells <= want``, else the fewest even number of tiles at most
+    ``want`` columns wide, fewer where tiles would be narrower than `MIN_TILE_CELLS`
+    (down to 1). Tiles no wider than asked keep a tile's rows within the caches
+    (`tile_layout`)."""
     t = max(1, math.ceil(ncells / max(want, 1.0) - 1e-9))
     if t == 1:
         return 1
@@ -122,18 +137,26 @@ def tile_spheres(block: int, tile_size: int | None) -> int:
     return int(block) if tile_size is None else min(int(block), int(tile_size))
 
 
-def tile_layout(gi: np.ndarray, n_mobile: int, block: int) -> tuple[int, int]:
-    """``(tx, ty)``: the tiles of `tiles_per_side` for tiles of at most about ``block``
-    mobile spheres on the grid ``gi`` (the spheres spread evenly over its columns).
+def tile_layout(gi: np.ndarray, n_mobile: int, block: int) -> tuple[int, int, int]:
+    """``(tx, ty, tz)``: the tiles of `tiles_per_side` for tiles of at most about
+    ``block`` mobile spheres on the grid ``gi`` (the spheres spread evenly over its
+    columns). Where the box is too narrow for tiles (``tx = ty = 1``), the tiles are
+    slabs of whole cell layers instead, ``tz`` of them (the spheres spread evenly over
+    the layers; each slab at least `MIN_TILE_CELLS` layers thick): a 10 x 10 d cell of
+    2200 spheres has 7 columns a side, too few for tiles, and 22 layers.
     Rounding the tile count up rather than to the nearest keeps a tile of the default
     8192 spheres' rows (~250 bytes each) near the size of the caches: at N = 10^4 (15
     columns a side) it gives 2 x 2 tiles instead of none, and the MC of a cycle took
     0.52-0.65 s instead of 0.87-1.29 s (1.65 x, median of 8 pairs alternated in one
     process, 10 sweeps per tiling)."""
-    nx, ny = int(gi[0]), int(gi[1])
+    nx, ny, nz = int(gi[0]), int(gi[1]), int(gi[2])
     per_column = max(n_mobile / (nx * ny), 1e-12)
     want = math.sqrt(block / per_column)
-    return tiles_per_side(nx, want), tiles_per_side(ny, want)
+    tx, ty = tiles_per_side(nx, want), tiles_per_side(ny, want)
+    tz = 1
+    if tx == 1 and ty == 1:
+        tz = tiles_per_side(nz, nz * block / max(n_mobile, 1e-12))
+    return tx, ty, tz
 
 
 @njit(cache=True)
@@ -147,10 +170,24 @@ def _column_tiles(n, t):
 
 @njit(cache=True, inline="always", _nrt=False)
 def _tile_of(x, y, wx, wy, colx, coly, ty):
-    """The tile label of the (wrapped) point ``(x, y)``: ``colx``, ``coly`` give the tile
-    index of each cell column under the sweep's shift (`_shifted_columns`), ``wx``, ``wy``
-    the cell sides (columns as `sim.engine.cells.cell_index` counts them)."""
+    """The column tile of the (wrapped) point ``(x, y)``: ``colx``, ``coly`` give the
+    tile index of each cell column under the tiling's shift (`_shifted_columns`), ``wx``,
+    ``wy`` the cell sides (columns as `sim.engine.cells.cell_index` counts them)."""
     return colx[int(x / wx)] * ty + coly[int(y / wy)]
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _slab_of(z, colz, z0, wz):
+    """The slab index of height ``z``: ``colz`` gives the slab of each cell layer under
+    the tiling's shift, ``z0`` and ``wz`` the grid's bottom and layer height (layers
+    clipped to the grid, as `sim.engine.cells.cell_index` counts them)."""
+    nz = colz.shape[0] - 1
+    iz = int(math.floor((z - z0) / wz))
+    if iz < 0:
+        iz = 0
+    elif iz >= nz:
+        iz = nz - 1
+    return colz[iz]
 
 
 @njit(cache=True)
@@ -164,16 +201,22 @@ def _shifted_columns(out, tmap, shift):
 
 
 @njit(cache=True)
-def _assign(W, mobile, lx, ly, wx, wy, colx, coly, ty, start, members, label):
+def _assign(W, mobile, gf, colx, coly, ty, colz, tz, start, members, label):
     """Bucket the mobile spheres (in the order of ``mobile``) by tile: tile T holds
-    ``members[start[T]:start[T + 1]]``."""
+    ``members[start[T]:start[T + 1]]`` (labels ``(column tile) tz + slab``)."""
+    lx = gf[0]
+    ly = gf[1]
+    wx = gf[3]
+    wy = gf[4]
     nt = start.shape[0] - 1
     start[:] = 0
     for a in range(mobile.shape[0]):
         i = mobile[a]
         x = wrap_coord(W[i, _X], lx)
         y = wrap_coord(W[i, _X + 1], ly)
-        t = _tile_of(x, y, wx, wy, colx, coly, ty)
+        t = _tile_of(x, y, wx, wy, colx, coly, ty) * tz
+        if tz > 1:
+            t += _slab_of(W[i, _X + 2], colz, gf[2], gf[5])
         label[a] = t
         start[t + 1] += 1
     for t in range(nt):
@@ -210,16 +253,21 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells, s, 
     """The ``k n_T`` trials of tile T (module docstring; ``k`` the last entry of ``geo``)
     from its stream ``s``; adds accepted, tried, re-references and trials rejected at
     the tile boundary to ``tally[T]``. Returns False if a list outgrew its bound."""
-    colx, coly, ty, delta, temp, skin, reps = geo
+    colx, coly, ty, colz, tz, delta, temp, skin, reps = geo
     lx = rcl.gf[0]
     ly = rcl.gf[1]
     wx = rcl.gf[3]
     wy = rcl.gf[4]
+    zg = rcl.gf[2]
+    wz = rcl.gf[5]
     half2 = 0.25 * skin * skin
     # the tile's extent: a point more than _EDGE inside it is in it (no rounding of
-    # x / wx can move it across a column face), a point nearer its edges asks _tile_of
-    x0, xw = _extent(colx, T // ty, wx)
-    y0, yw = _extent(coly, T % ty, wy)
+    # x / wx can move it across a column face), a point nearer its edges asks _tile_of;
+    # its slab (tz > 1) is asked every time
+    txy = T // tz
+    slab = T % tz
+    x0, xw = _extent(colx, txy // ty, wx)
+    y0, yw = _extent(coly, txy % ty, wy)
     lo = start[T]
     size = start[T + 1] - lo
     acc = 0
@@ -245,8 +293,11 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells, s, 
         if v < 0.0:
             v += ly
         if not (_EDGE < u < xw - _EDGE and _EDGE < v < yw - _EDGE) and (
-            _tile_of(x, y, wx, wy, colx, coly, ty) != T
+            _tile_of(x, y, wx, wy, colx, coly, ty) != txy
         ):
+            boundary += 1
+            continue
+        if tz > 1 and _slab_of(z, colz, zg, wz) != slab:
             boundary += 1
             continue
         if _near_reference(i, x, y, z, W, lx, ly, half2):
@@ -320,18 +371,22 @@ def _colour_serial(
 
 
 @njit(cache=True)
-def _colours(tx, ty):
-    """The tile labels of each colour (rows), for ``tx x ty`` tiles."""
+def _colours(tx, ty, tz):
+    """The tile labels of each colour (rows), for ``tx x ty x tz`` tiles (label
+    ``(a ty + b) tz + c``; the colour is the parity of each index along a side cut in
+    more than one)."""
     px = 2 if tx > 1 else 1
     py = 2 if ty > 1 else 1
-    per = (tx // px) * (ty // py)
-    out = np.empty((px * py, per), dtype=np.int64)
-    fill = np.zeros(px * py, dtype=np.int64)
+    pz = 2 if tz > 1 else 1
+    per = (tx // px) * (ty // py) * (tz // pz)
+    out = np.empty((px * py * pz, per), dtype=np.int64)
+    fill = np.zeros(px * py * pz, dtype=np.int64)
     for a in range(tx):
         for b in range(ty):
-            c = (a % px) * py + b % py
-            out[c, fill[c]] = a * ty + b
-            fill[c] += 1
+            for c in range(tz):
+                k = ((a % px) * py + b % py) * pz + c % pz
+                out[k, fill[k]] = (a * ty + b) * tz + c
+                fill[k] += 1
     return out
 
 
@@ -351,6 +406,7 @@ def _tiled_kernel(
     skin,
     tx,
     ty,
+    tz,
     parallel,
     capacity,
     tile_sweeps,
@@ -364,20 +420,23 @@ def _tiled_kernel(
     nm = mobile.shape[0]
     nx = gi[0]
     ny = gi[1]
+    nz = gi[2]
     bound = list_capacity(skin)
     W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, capacity)
     if nbl.shape[0] == 0:
         return -1, 0, 0, 0, 0
     full = -1 if nbl.shape[1] - 1 >= bound else -2
-    colours = _colours(tx, ty)
+    colours = _colours(tx, ty, tz)
     ncol = colours.shape[0]
     per = colours.shape[1]
     cells = np.empty((per, 27), dtype=np.int64)
     txmap = _column_tiles(nx, tx)
     tymap = _column_tiles(ny, ty)
+    tzmap = _column_tiles(nz, tz)
     colx = np.empty(nx + 1, dtype=np.int64)
     coly = np.empty(ny + 1, dtype=np.int64)
-    nt = tx * ty
+    colz = np.empty(nz + 1, dtype=np.int64)
+    nt = tx * ty * tz
     start = np.zeros(nt + 1, dtype=np.int64)
     members = np.empty(nm, dtype=np.int64)
     label = np.empty(nm, dtype=np.int64)
@@ -391,6 +450,7 @@ def _tiled_kernel(
             reps = min(reps, window - done % window)
         sx = below(master, nx) if tx > 1 else 0
         sy = below(master, ny) if ty > 1 else 0
+        sz = below(master, nz) if tz > 1 else 0
         for k in range(ncol - 1, 0, -1):  # a random order of the colours (Fisher-Yates)
             r = below(master, k + 1)
             tmp = order[k]
@@ -398,8 +458,9 @@ def _tiled_kernel(
             order[r] = tmp
         _shifted_columns(colx, txmap, sx)
         _shifted_columns(coly, tymap, sy)
-        _assign(W, mobile, gf[0], gf[1], gf[3], gf[4], colx, coly, ty, start, members, label)
-        geo = (colx, coly, ty, delta, temp, skin, reps)
+        _shifted_columns(colz, tzmap, sz)
+        _assign(W, mobile, gf, colx, coly, ty, colz, tz, start, members, label)
+        geo = (colx, coly, ty, colz, tz, delta, temp, skin, reps)
         for c in range(ncol):
             tiles = colours[order[c]]
             args = (tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells)
@@ -449,11 +510,13 @@ def mc_compress_tiled(
     (only possible with overlapping spheres). Lists start with ``list_start`` entries."""
     import numba
 
-    tx, ty = tile_layout(gi, int(mobile.shape[0]), block)
+    tx, ty, tz = tile_layout(gi, int(mobile.shape[0]), block)
     root = np.random.SeedSequence(seed)
     master = stream_state(root.spawn(1)[0])
-    states = np.stack([stream_state(c) for c in root.spawn(tx * ty)])
-    per_colour = (tx // (2 if tx > 1 else 1)) * (ty // (2 if ty > 1 else 1))
+    states = np.stack([stream_state(c) for c in root.spawn(tx * ty * tz)])
+    per_colour = 1
+    for t in (tx, ty, tz):
+        per_colour *= t // (2 if t > 1 else 1)
     parallel = threads > 1 and per_colour >= 2
     before = numba.get_num_threads()
     if parallel:
@@ -465,7 +528,9 @@ def mc_compress_tiled(
             # from the same positions and streams, with lists twice as long (the same
             # result: the lists decide which pairs are tested, never the outcome)
             args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, master.copy())
-            out = _tiled_kernel(*args, states.copy(), skin, tx, ty, parallel, capacity, tile_sweeps)
+            out = _tiled_kernel(
+                *args, states.copy(), skin, tx, ty, tz, parallel, capacity, tile_sweeps
+            )
             if out[0] != -2:
                 return out
             capacity = 2 * capacity + 1

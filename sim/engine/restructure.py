@@ -108,7 +108,11 @@ class RestructureParams:
       the trials changes and trials leaving their tile are lost
       (`CycleInfo.mc_boundary_rejections`; 0.5 % of them at 10^5 spheres). The tiles
       of one colour run on several threads (`restructure`'s ``threads``) with the same
-      result whatever their number.
+      result whatever their number. A box too narrow for tiles (the paper's 10 x 10 d
+      cell) is cut into slabs of whole cell layers instead: at N = 2200,
+      ``mc_block = 1024`` gives 4 slabs, and two threads then run the MC of a cycle in
+      ~0.65-0.8 x the time of the uniform choice (a chain other than the default's, the
+      same in law; 0.35 % of trials lost at the slabs' faces).
     - `mc_tile_sweeps`: sweeps per draw of the tiling (``>= 1``; only with tiles). Each
       tile runs this many sweeps' worth of trials before the next tile, so the rows it
       loads serve that many trials per sphere while they are in cache (the default 10
@@ -397,9 +401,10 @@ def _tiled_order(pos: np.ndarray, gi: np.ndarray, gf: np.ndarray, per_tile: int)
     tile's spheres are close in memory (cell order alone makes strips one column wide)."""
     from .domains import _column_tiles, tile_layout
 
-    tx, ty = tile_layout(gi, len(pos), per_tile)
+    tx, ty, tz = tile_layout(gi, len(pos), per_tile)
     ix, iy, iz = _cell_coords(pos, gi, gf)
     tile = _column_tiles(int(gi[0]), tx)[ix] * ty + _column_tiles(int(gi[1]), ty)[iy]
+    tile = tile * tz + _column_tiles(int(gi[2]), tz)[iz]
     return np.lexsort(((ix * int(gi[1]) + iy) * int(gi[2]) + iz, tile))
 
 

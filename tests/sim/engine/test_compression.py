@@ -112,7 +112,7 @@ def test_tiles_sample_the_boltzmann_law():
     agree within 4 standard errors of their difference."""
     assert importlib.import_module("sim.engine.domains").tile_layout(
         np.array([21, 21, 3]), 20, 3
-    ) == (4, 4)
+    ) == (4, 4, 1)
     seeds = list(range(400))
     zu = _floor_heights(None, seeds)
     zb = _floor_heights(3, seeds)

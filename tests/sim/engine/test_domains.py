@@ -83,17 +83,25 @@ def test_tiles_per_side(ncells):
 
 
 def test_colours_separate_tiles():
-    """Two tiles of one colour are at least one tile apart in x or in y (periodically),
-    so that their trials never touch the same spheres; every tile has one colour."""
-    for tx, ty in ((4, 4), (6, 2), (2, 8), (1, 4), (4, 1), (2, 2)):
-        colours = dom._colours(tx, ty)
-        assert sorted(colours.ravel()) == list(range(tx * ty))
+    """Two tiles of one colour are at least one tile apart in x, in y or in z (slabs;
+    periodically, as the tilings shift cyclically), so that their trials never touch the
+    same spheres; every tile has one colour; with one slab (tz = 1) the colours and
+    labels are those of the column tiles alone."""
+    cases = ((4, 4, 1), (6, 2, 1), (2, 8, 1), (1, 4, 1), (4, 1, 1), (2, 2, 1))
+    cases += ((1, 1, 4), (1, 1, 6), (1, 1, 2), (2, 2, 2))
+    for tx, ty, tz in cases:
+        colours = dom._colours(tx, ty, tz)
+        assert sorted(colours.ravel()) == list(range(tx * ty * tz))
         for row in colours:
             for a, b in itertools.combinations(row, 2):
-                ax, ay, bx, by = a // ty, a % ty, b // ty, b % ty
+                (ax, ay, az), (bx, by, bz) = (
+                    (t // tz // ty, t // tz % ty, t % tz) for t in (a, b)
+                )
                 dx = min((ax - bx) % tx, (bx - ax) % tx)
                 dy = min((ay - by) % ty, (by - ay) % ty)
-                assert dx >= 2 or dy >= 2, (tx, ty, a, b)
+                dz = min((az - bz) % tz, (bz - az) % tz)
+                assert dx >= 2 or dy >= 2 or dz >= 2, (tx, ty, tz, a, b)
+    assert np.array_equal(dom._colours(4, 2, 1), [[0, 4], [1, 5], [2, 6], [3, 7]])
 
 
 @pytest.mark.parametrize("tile_sweeps", [1, 3])
@@ -103,7 +111,7 @@ def test_result_does_not_depend_on_the_thread_count(gas, tile_sweeps):
     floor; every trial of every sweep counted (one per mobile sphere), also when the
     tiling holds for 3 sweeps (20 = 6 x 3 + 2: the last tiling is cut short)."""
     pos, mobile, gi, gf, _ = gas
-    assert dom.tile_layout(gi, mobile.size, 300) == (4, 4)
+    assert dom.tile_layout(gi, mobile.size, 300) == (4, 4, 1)
     q1, o1 = _run(gas, 1, tile_sweeps=tile_sweeps)
     q2, o2 = _run(gas, 2, tile_sweeps=tile_sweeps)
     q3, o3 = _run(gas, 2, tile_sweeps=tile_sweeps)
@@ -150,7 +158,7 @@ def test_tile_size_caps_the_tiles_below_the_block(gas):
     other tiles (2 x 2) and other trials, as many. Bad values are refused by name."""
     pos, mobile, gi, gf, _ = gas
     q300, o300 = _run(gas, 1)
-    assert dom.tile_layout(gi, mobile.size, 300) == (4, 4)
+    assert dom.tile_layout(gi, mobile.size, 300) == (4, 4, 1)
     q, o = _run(gas, 1, block=4000, tile_size=300)
     assert o == o300 and np.array_equal(q, q300)
     q, o = _run(gas, 1, block=300, tile_size=5000)
@@ -159,7 +167,7 @@ def test_tile_size_caps_the_tiles_below_the_block(gas):
     q, o = _run(gas, 1, block=mobile.size, sweeps=3, tile_size=300)
     assert o == ou and np.array_equal(q, qu) and o[4] == 0
     q, o = _run(gas, 1, block=4000, tile_size=1500)  # other tiles: 2 x 2
-    assert dom.tile_layout(gi, mobile.size, 1500) == (2, 2)
+    assert dom.tile_layout(gi, mobile.size, 1500) == (2, 2, 1)
     assert o[1] == o300[1] and not np.array_equal(q, q300)
     for bad in (0, 2.5, True):
         with pytest.raises(ValueError, match="tile_size"):
@@ -212,7 +220,7 @@ def test_boundary_losses_follow_the_tile_widths():
     pos = np.column_stack([rng.uniform(0, side, n), rng.uniform(0, side, n), z])
     mobile = np.arange(n, dtype=np.int64)
     gi, gf = make_grid(side, side, 0.0, 61.0, 1.4 + 1e-9)
-    assert dom.tile_layout(gi, n, 20) == (4, 4)
+    assert dom.tile_layout(gi, n, 20) == (4, 4, 1)
     runs = [
         comp.mc_compress(pos.copy(), mobile, gi, gf, 1.0, 1000.0, 100, 0, 0.0, s, 0.4, block=20)
         for s in range(10)
@@ -233,14 +241,16 @@ def test_boundary_losses_follow_the_tile_widths():
 
 def test_one_tile_is_the_uniform_choice(gas):
     """A box too narrow for two tiles per side (7.8 d: 5 columns, and a tile needs 4)
-    gives the uniform choice among all spheres whatever the block, bit for bit (and no
-    boundary); so does a block of all the mobile spheres. With fewer, the 22 x 22
-    columns of the gas are cut into tiles: here 2 x 2, each at most the block."""
+    and too low for two slabs (the gas's lowest 6 layers: 6 cell layers, and a slab
+    needs 4) gives the uniform choice among all spheres whatever the block, bit for bit
+    (and no boundary); so does a block of all the mobile spheres. With fewer, the 22 x
+    22 columns of the gas are cut into tiles: here 2 x 2, each at most the block."""
     pos, mobile, gi, gf, skin = gas
-    narrow = pos[(pos[:, 0] < 7.8) & (pos[:, 1] < 7.8)]
+    narrow = pos[(pos[:, 0] < 7.8) & (pos[:, 1] < 7.8) & (pos[:, 2] < 7.5)]
     m = np.arange(len(narrow), dtype=np.int64)
     gi_n, gf_n = make_grid(7.8, 7.8, 0.0, narrow[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
-    assert int(gi_n[0]) == 5 and dom.tile_layout(gi_n, m.size, 10) == (1, 1)
+    assert int(gi_n[0]) == 5 and int(gi_n[2]) < 2 * dom.MIN_TILE_CELLS
+    assert dom.tile_layout(gi_n, m.size, 10) == (1, 1, 1)
     runs = []
     for block in (None, 10):
         q = narrow.copy()
@@ -248,8 +258,8 @@ def test_one_tile_is_the_uniform_choice(gas):
         runs.append((q, o))
     assert runs[0][1] == runs[1][1] and runs[1][1][4] == 0
     assert np.array_equal(runs[0][0], runs[1][0])
-    assert dom.tile_layout(gi, mobile.size, mobile.size) == (1, 1)
-    assert dom.tile_layout(gi, mobile.size, mobile.size - 1) == (2, 2)
+    assert dom.tile_layout(gi, mobile.size, mobile.size) == (1, 1, 1)
+    assert dom.tile_layout(gi, mobile.size, mobile.size - 1) == (2, 2, 1)
 
 
 def test_tiles_refuse_the_legacy_stream_and_bad_threads(gas):
@@ -275,3 +285,74 @@ def test_tiles_refuse_the_legacy_stream_and_bad_threads(gas):
             comp.mc_compress(
                 pos.copy(), mobile, gi, gf, 0.1, 0.02, 1, 0, 0.0, 1, skin, block=300, threads=bad
             )
+
+
+@pytest.fixture(scope="module")
+def column():
+    """A tall narrow column: 1440 spheres on a simple cubic lattice of spacing 1.3 d (6 x
+    6 x 40) in a 7.8 d cell (5 columns of MC cells a side, too few for tiles), each
+    displaced by up to 0.05 d per axis, falling under gravity at T = 0.02 during the MC;
+    ``block = 100`` cuts its 38 cell layers into 8 slabs (4 or 5 layers each)."""
+    rng = np.random.default_rng(6)
+    g = np.arange(6) * 1.3 + 0.65
+    lat = np.array(list(itertools.product(g, g, 0.65 + np.arange(40) * 1.3)))
+    pos = lat + rng.uniform(-0.05, 0.05, lat.shape)
+    mobile = np.arange(len(pos), dtype=np.int64)
+    skin = 0.4
+    gi, gf = make_grid(7.8, 7.8, 0.0, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
+    return pos, mobile, gi, gf, skin
+
+
+@pytest.mark.parametrize("tile_sweeps", [1, 3])
+def test_slabs_do_not_depend_on_the_thread_count(column, tile_sweeps):
+    """In a box too narrow for tiles, slabs of whole cell layers: 1 x 1 x 8 tiles, two
+    colours of four slabs each. One thread and two give the same moves, bit for bit,
+    as does a second run; another seed another result; other moves than the uniform
+    choice, as many trials; no overlaps, no centre under the floor, and trials lost at
+    the slabs' faces (the uniform choice loses none)."""
+    pos, mobile, gi, gf, skin = column
+    assert int(gi[0]) == int(gi[1]) == 5 and int(gi[2]) == 38
+    assert dom.tile_layout(gi, mobile.size, 100) == (1, 1, 8)
+    assert dom._colours(1, 1, 8).shape == (2, 4)
+    q1, o1 = _run(column, 1, block=100, tile_sweeps=tile_sweeps)
+    q2, o2 = _run(column, 2, block=100, tile_sweeps=tile_sweeps)
+    q3, o3 = _run(column, 2, block=100, tile_sweeps=tile_sweeps)
+    assert o1 == o2 == o3 and np.array_equal(q1, q2) and np.array_equal(q1, q3)
+    acc, tried, done, rerefs, boundary = o1
+    assert tried == 20 * mobile.size and done == 20 and acc > 0.3 * tried and rerefs > 0
+    assert 0 < boundary < 0.02 * tried
+    assert _min_distance(q1, 7.8) >= 1.0 - 1e-12 and q1[:, 2].min() >= 0.5
+    q4, _ = _run(column, 1, block=100, seed=10, tile_sweeps=tile_sweeps)
+    assert not np.array_equal(q4, q1)
+    qu, ou = _run(column, 1, block=None)
+    assert ou[1] == tried and ou[4] == 0 and not np.array_equal(qu, q1)
+
+
+def test_slab_losses_follow_the_layer_count():
+    """100 spheres at random in a 7.8 x 7.8 d cell (too narrow for tiles), 10-55 d above
+    the floor (dilute), T = 1000, moves of side delta = 1, one sweep per tiling: slabs
+    of whole layers of a 44-layer grid (H = 61.6 d) shifted at random every sweep put each
+    of the tz slab faces at each of the nz layer faces with probability 1 / nz, so a
+    trial of a sphere far from the grid's bottom and top crosses one with probability
+    ``tz E|dz| / H`` (``E|dz| = delta / 4``), whatever the slabs' thicknesses. Ten runs
+    of 100 sweeps (~250 losses expected each): the mean count is within 4 standard
+    errors (their spread / sqrt(10)) of the expectation."""
+    rng = np.random.default_rng(3)
+    n, side = 100, 7.8
+    z = 10 + 45 * np.arange(n) / n
+    pos = np.column_stack([rng.uniform(0, side, n), rng.uniform(0, side, n), z])
+    mobile = np.arange(n, dtype=np.int64)
+    gi, gf = make_grid(side, side, 0.0, 61.0, 1.4 + 1e-9)
+    assert int(gi[2]) == 44
+    tz = dom.tile_layout(gi, n, 20)[2]
+    assert dom.tile_layout(gi, n, 20) == (1, 1, 6)
+    runs = [
+        comp.mc_compress(pos.copy(), mobile, gi, gf, 1.0, 1000.0, 100, 0, 0.0, s, 0.4, block=20)
+        for s in range(10)
+    ]
+    tried = runs[0][1]
+    assert all(o[1] == tried == 100 * n for o in runs)
+    counts = np.array([o[4] for o in runs], dtype=float)
+    expected = tried * tz * 0.25 / (gi[2] * gf[5])
+    se = counts.std(ddof=1) / np.sqrt(counts.size)
+    assert abs(counts.mean() - expected) < 4 * se, (counts, expected, se)

@@ -154,9 +154,29 @@ def test_mc_tiles_give_the_same_steady_state(uniform_chain_2000, tile_sweeps):
     pairs, |z| < 2.94 each for 1 % family-wise)."""
     burn, cycles, nblocks = 20, 160, 16
     dom = importlib.import_module("sim.engine.domains")
-    assert dom.tile_layout(np.array([8, 8, 20]), 1900, 500) == (2, 2)
+    assert dom.tile_layout(np.array([8, 8, 20]), 1900, 500) == (2, 2, 1)
     pr = sim.RestructureParams(mc_block=500, mc_tile_sweeps=tile_sweeps)
     tiled = _chain(3, cycles, burn, pr, n=2000, side=11.5)
     _assert_same_steady_state(
         tiled, uniform_chain_2000, cycles, nblocks, (f"tiles x{tile_sweeps}", "uniform")
     )
+
+
+@pytest.mark.slow
+def test_mc_slabs_give_the_same_steady_state():
+    """Trials on slabs of whole cell layers (`sim.engine.domains`, for a box too narrow
+    for tiles: N = 2200 in a 10 x 10 d cell, 7 columns of MC cells a side, with
+    mc_block = 1024: its ~22 layers cut into 4 slabs, two colours of two, the tiling
+    redrawn every `mc_tile_sweeps` = 10 sweeps, ~0.35 % of the trials lost at the
+    faces; on all cores, which the result does not depend on) against the uniform
+    choice at the same N and cell: two chains with independent seeds, compared as in
+    `test_new_stream_gives_the_same_steady_state` (20 cycles of burn-in, 160 cycles in 16
+    blocks, two-sample z on Z, bulk Phi and the fraction in mutual pairs, |z| < 2.94
+    each for 1 % family-wise)."""
+    burn, cycles, nblocks = 20, 160, 16
+    dom = importlib.import_module("sim.engine.domains")
+    assert dom.tile_layout(np.array([7, 7, 22]), 2200, 1024) == (1, 1, 4)
+    pr = sim.RestructureParams(mc_block=1024)
+    slabs = _chain(5, cycles, burn, pr, n=2200, side=10.0)
+    uniform = _chain(6, cycles, burn, n=2200, side=10.0)
+    _assert_same_steady_state(slabs, uniform, cycles, nblocks, ("slabs", "uniform"))
