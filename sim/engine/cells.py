@@ -420,16 +420,23 @@ class NeighbourLists(NamedTuple):
     distance less ``skin`` and vertical distance less ``skin_z`` within ``rmax``; minimum
     image), so that every sphere within ``rmax`` of sphere ``i`` is in its list; the
     lists are symmetric. A sphere that moves out of its box around the reference is
-    re-referenced (`must_rereference`, `rereference`). ``rcl`` is a cell list of the
-    references on cells as wide as the reach.
+    re-referenced (`must_rereference`, `rereference`). The reference is put below the
+    sphere, by the lead ``lead skin_z / 2`` (``0 <= lead < 1``, `make_lists`), so that a
+    falling sphere, which moves down only, crosses its box of height ``skin_z`` from
+    near its top: it falls ``(1 + lead) skin_z / 2`` before the next re-reference
+    instead of ``skin_z / 2``. The lists hold every sphere within ``rmax`` of sphere
+    ``i`` wherever the box is, so the lead changes how often a sphere is re-referenced,
+    never a result. ``rcl`` is a cell list of the references on cells as wide as the
+    reach.
 
     Where a neighbour comes in the cell scan of ``cl`` (`gather`: the 27 cells in scan
     order, each from its head) is `scan_key`: the scan rank of its cell relative to the
     sphere's, then ``stamp``, the time it entered its cell of ``cl`` (latest first:
     `cell_insert` puts a sphere at the head), kept by `note_cell` with the cell
     coordinates ``cxyz`` of each sphere. ``par`` is
-    ``[skin, skin_z, rmax + 1e-9, 0, skin / 2, skin_z / 2, rmax + 1e-9 + skin_z,
-    (rmax + 1e-9 + skin)^2]``, ``clock`` ``[the last stamp given, the last mark given]``;
+    ``[skin, skin_z, rmax + 1e-9, lead skin_z / 2, skin / 2, skin_z / 2,
+    rmax + 1e-9 + skin_z, (rmax + 1e-9 + skin)^2]``, ``clock`` ``[the last stamp
+    given, the last mark given]``;
     ``mark[j]`` is the mark of the last re-reference that found ``j`` still in reach
     (`rereference`).
     """
@@ -545,10 +552,13 @@ def _fill_lists(nl_ref, rcl, lst, cnt, par, cells):
 
 
 @njit(cache=True)
-def make_lists(pos, cl, rmax, skin, skin_z):
+def make_lists(pos, cl, rmax, skin, skin_z, lead=0.0):
     """`NeighbourLists` of reach ``rmax + skin`` for the spheres of ``cl`` at ``pos``
     (`lists_fit` must hold), growing the capacity until every list fits; empty ones (of
-    the same type) if ``skin <= 0``."""
+    the same type) if ``skin <= 0``. Every reference is put ``lead skin_z / 2`` below
+    its sphere (``0 <= lead < 1``; `NeighbourLists`)."""
+    if not (lead >= 0.0 and lead < 1.0):
+        raise ValueError("make_lists: lead must be in [0, 1) (a fraction of skin_z / 2)")
     n = pos.shape[0]
     gi = cl.gi
     gf = cl.gf
@@ -577,8 +587,13 @@ def make_lists(pos, cl, rmax, skin, skin_z):
     gi_r = np.array([nx, ny, nz], dtype=np.int64)
     gf_r = np.array([lx, ly, gf[2], lx / nx, ly / ny, reach_z], dtype=np.float64)
     rl = rmax + 1e-9
-    par = np.array([skin, skin_z, rl, 0.0, 0.5 * skin, 0.5 * skin_z, rl + skin_z, (rl + skin) ** 2])
+    below = lead * 0.5 * skin_z
+    par = np.array(
+        [skin, skin_z, rl, below, 0.5 * skin, 0.5 * skin_z, rl + skin_z, (rl + skin) ** 2]
+    )
     ref = pos.copy()
+    for i in range(n):
+        ref[i, 2] -= below
     rcl = build_cells(ref, np.ones(n, dtype=np.bool_), gi_r, gf_r)
     cells = np.empty(27, dtype=np.int64)
     cnt = np.zeros(n, dtype=np.int64)
@@ -650,7 +665,8 @@ def must_rereference(i, pos, nl):
 
 @njit(cache=True, _nrt=False)
 def rereference(i, pos, nl, cells):
-    """Sphere ``i``'s reference := its position; its list rebuilt from the cell list of
+    """Sphere ``i``'s reference := its position, lowered by the lead (``par[3]``,
+    `NeighbourLists`); its list rebuilt from the cell list of
     the references, and ``i`` removed from the lists of the neighbours that left it and
     added to those of the ones that entered it. Returns ``False`` if a list would
     overflow (the caller then refills every list with a larger capacity, `grow_lists`,
@@ -673,7 +689,7 @@ def rereference(i, pos, nl, cells):
     token = nl.clock[1]
     ref[i, 0] = pos[i, 0]
     ref[i, 1] = pos[i, 1]
-    ref[i, 2] = pos[i, 2]
+    ref[i, 2] = pos[i, 2] - nl.par[3]
     cell_update(i, ref, rcl)
     par = nl.par
     lx = rcl.gf[0]

@@ -45,8 +45,18 @@ turning sphere. `sequential_deposit` scans the 27 cells around it (`sim.engine.c
 ~20 spheres scanned for ~3 in reach); `collective_drop` scans a per-sphere list instead
 (`sim.engine.cells.NeighbourLists`: ~10 spheres), kept with a skin, ``DROP_SKIN``
 horizontally and ``DROP_SKIN_Z`` vertically: the drop and roll moves spheres mostly
-down, so a tall skin re-references a sphere about every 12th turn (against every 6th with
-the same list length and a round skin of 0.3). The lists give the neighbours of the
+down, so a tall skin re-references a sphere about every 13th turn (against every 6th with
+the same list length and a round skin of 0.3). For the same reason the reference is
+put below the sphere, ``DROP_LEAD`` of the way from its box's centre to its bottom
+(0.33 d): a falling sphere then crosses the box from near its top and falls 0.68 d
+between re-references instead of 0.35 d. In a 2200-sphere cycle that is 7090
+re-references of 154 601 turns instead of 12 064 (every 22nd turn instead of every
+13th), and the stage ran 1.07-1.09 x faster in 8 processes of 9 (0.95 x in the
+ninth), 1.06-1.09 x at 10^4 and 1.09 x at 10^5 (305 000 re-references instead of
+527 000); the same kernel with and without the lead, alternated in one process. The
+packings are the same bit for bit (the lists hold every sphere in reach wherever the
+box is). Leads of 0.7-0.99 of the half-skin, with vertical skins of 0.5-0.8 d, were
+within the noise of each other. The lists give the neighbours of the
 cell scan in their own order (`sim.engine.cells.list_scan`) and the turn puts only its
 contacts in the scan's order (`sim.engine.cells.scan_key`: cell rank, then time of
 entry into the cell), so every contact list, first contact and nudge is the same and
@@ -126,6 +136,9 @@ NUDGE = 1e-7
 #: (`sim.engine.cells.NeighbourLists`).
 DROP_SKIN = 0.15
 DROP_SKIN_Z = 0.7
+#: How far below a sphere its list's reference is put at a (re-)reference, as a fraction
+#: of ``DROP_SKIN_Z / 2`` (0.33 d; module docstring, "Neighbour lists").
+DROP_LEAD = 0.94
 #: Fewest spheres for which `collective_drop` prefetches the rows of the turns ahead
 #: (`sim.engine.prefetch`; the drop and roll of a cycle, prefetching against not, in one
 #: process: 0.965 x at N = 2200, whose rows stay in the second-level cache, 1.016 x at
@@ -792,6 +805,7 @@ def collective_drop(
     skin=DROP_SKIN,
     skin_z=DROP_SKIN_Z,
     prefetch_min=PREFETCH_MIN,
+    lead=DROP_LEAD,
 ):
     """Stage 3 of a cycle: rounds in order of increasing height; in each, every sphere that
     is unstable, or stable on a support that has moved since, takes ``turns_each`` turns
@@ -800,8 +814,10 @@ def collective_drop(
     keep ``stable = False`` and ``sup = -1``. ``scan`` (the spheres in the order of the
     original numbering: the identity unless they were renumbered for memory locality)
     breaks ties of height, lowest position in ``scan`` first. ``skin``,
-    ``skin_z``: the neighbour lists' skins (module docstring; ``skin <= 0``: the cell
-    scan); they change the speed only, never the result, and so does ``prefetch_min``,
+    ``skin_z``: the neighbour lists' skins, ``lead`` how far below a sphere its list's
+    reference is put, as a fraction of ``skin_z / 2`` (module docstring; ``skin <= 0``:
+    the cell scan); they change the speed only, never the result, and so does
+    ``prefetch_min``,
     the fewest spheres for which the rows of the turns ahead are prefetched (with the
     neighbour lists only).
 
@@ -830,7 +846,7 @@ def collective_drop(
     ow = order_workspace(n)
     rmax = 1.0 + step + ctol + 1e-9
     use_lists = skin > 0.0 and lists_fit(cl, rmax, skin, skin_z)
-    nl = make_lists(pos, cl, rmax, skin if use_lists else 0.0, skin_z)
+    nl = make_lists(pos, cl, rmax, skin if use_lists else 0.0, skin_z, lead)
     resume = np.zeros(2, dtype=np.int64)
     ahead = use_lists and n >= prefetch_min
     # the active spheres are listed in memory order (sequential reads), and the ties of

@@ -47,18 +47,30 @@ def drop_inputs():
     return captured
 
 
-def _drop(args, skin, skin_z):
+def _drop(args, skin, skin_z, lead=dr.DROP_LEAD):
     a = _copy(args)
     counters = np.zeros(dr.N_COUNTERS, dtype=np.int64)
     a[12] = counters
-    rounds = dr.collective_drop(*a, skin, skin_z)
+    rounds = dr.collective_drop(*a, skin, skin_z, dr.PREFETCH_MIN, lead)
     return a[0], a[2], a[3], rounds, counters
 
 
 @pytest.mark.parametrize(
     "skins",
-    [(dr.DROP_SKIN, dr.DROP_SKIN_Z), (0.02, 0.03), (0.6, 1.2)],
-    ids=["default", "tiny (re-referenced often)", "wide (long lists)"],
+    [
+        (dr.DROP_SKIN, dr.DROP_SKIN_Z),
+        (dr.DROP_SKIN, dr.DROP_SKIN_Z, 0.0),
+        (dr.DROP_SKIN, dr.DROP_SKIN_Z, 0.999),
+        (0.02, 0.03),
+        (0.6, 1.2),
+    ],
+    ids=[
+        "default",
+        "no lead",
+        "largest lead",
+        "tiny (re-referenced often)",
+        "wide (long lists)",
+    ],
 )
 def test_lists_give_the_cell_scan_packing(drop_inputs, skins):
     for args in drop_inputs:
@@ -70,6 +82,20 @@ def test_lists_give_the_cell_scan_packing(drop_inputs, skins):
         assert np.array_equal(c1[: dr.C_REREF], c0[: dr.C_REREF])
         assert c0[dr.C_REREF] == 0
         assert c1[dr.C_REREF] > 0  # the lists were used and re-referenced
+
+
+def test_the_lead_saves_re_references(drop_inputs):
+    """Putting the references below the spheres (`DROP_LEAD`) re-references falling
+    spheres less often than references at the spheres (lead 0), with the same packing;
+    a lead outside [0, 1) is refused by name."""
+    for args in drop_inputs:
+        pos0, st0, sup0, r0, c0 = _drop(args, dr.DROP_SKIN, dr.DROP_SKIN_Z, 0.0)
+        pos1, st1, sup1, r1, c1 = _drop(args, dr.DROP_SKIN, dr.DROP_SKIN_Z)
+        assert pos1.tobytes() == pos0.tobytes() and np.array_equal(sup1, sup0)
+        assert c1[dr.C_REREF] < 0.8 * c0[dr.C_REREF], (c1[dr.C_REREF], c0[dr.C_REREF])
+    for bad in (-0.1, 1.0, 1.5):
+        with pytest.raises(ValueError, match="lead"):
+            _drop(drop_inputs[0], dr.DROP_SKIN, dr.DROP_SKIN_Z, bad)
 
 
 def _brute_lists(ref, gf, par):
@@ -84,11 +110,13 @@ def _brute_lists(ref, gf, par):
     return [set(np.flatnonzero(near[i])) for i in range(n)]
 
 
-def test_list_gather_matches_gather_after_moves():
-    """Random small moves of random spheres (re-referencing as the drop and roll does):
-    after each batch every sphere's `list_scan`, put in order by `scan_key`, equals its
-    `gather` (ids, displacements to the bit, order) and the lists equal the brute-force
-    ones."""
+@pytest.mark.parametrize("lead", [0.0, 0.9])
+def test_list_gather_matches_gather_after_moves(lead):
+    """Random small moves of random spheres, up and down (re-referencing as the drop and
+    roll does, with references at the spheres or below them): after each batch every
+    sphere's `list_scan`, put in order by `scan_key`, equals its `gather` (ids,
+    displacements to the bit, order), the lists equal the brute-force ones, and every
+    sphere lies in its box around its reference."""
     rng = np.random.default_rng(7)
     p = sim.deposit(300, lx=5.0, ly=5.0, seed=1)
     pos = np.array(p.wrapped_points())
@@ -96,7 +124,8 @@ def test_list_gather_matches_gather_after_moves():
     rmax = 1.0 + step + ctol + 1e-9
     gi, gf = cells.make_grid(p.lx, p.ly, pos[:, 2].min() - 0.5, pos[:, 2].max() + 1.0, rmax)
     cl = cells.build_cells(pos, np.ones(len(pos), dtype=bool), gi, gf)
-    nl = cells.make_lists(pos, cl, rmax, 0.1, 0.3)
+    nl = cells.make_lists(pos, cl, rmax, 0.1, 0.3, lead)
+    assert nl.par[3] == lead * 0.15
     ids0 = np.empty(dr.NB_CAP, dtype=np.int64)
     dv0 = np.empty((dr.NB_CAP, 3))
     ids1 = np.empty_like(ids0)
@@ -115,6 +144,10 @@ def test_list_gather_matches_gather_after_moves():
                 rerefs += 1
                 assert cells.rereference(i, pos, nl, scratch)
         brute = _brute_lists(nl.ref, gf, nl.par)
+        off = pos - nl.ref
+        off[:, :2] -= gf[:2] * np.round(off[:, :2] / gf[:2])
+        assert np.all(np.hypot(off[:, 0], off[:, 1]) <= 0.05 + 1e-12)
+        assert np.all(np.abs(off[:, 2]) <= 0.15 + 1e-12)
         for i in range(len(pos)):
             assert set(nl.lst[i, : nl.cnt[i]]) == brute[i]
             x = pos[i]
