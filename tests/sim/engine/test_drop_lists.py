@@ -143,6 +143,8 @@ def test_list_gather_matches_gather_after_moves(lead):
             if cells.must_rereference(i, pos, nl):
                 rerefs += 1
                 assert cells.rereference(i, pos, nl, scratch)
+                # the new reference: the position, lowered by the lead
+                assert np.array_equal(nl.ref[i], [pos[i, 0], pos[i, 1], pos[i, 2] - 0.15 * lead])
         brute = _brute_lists(nl.ref, gf, nl.par)
         off = pos - nl.ref
         off[:, :2] -= gf[:2] * np.round(off[:, :2] / gf[:2])
