@@ -107,12 +107,23 @@ def min_image_flat(d, half, length):
     return d - (length if d > half else (-length if d < -half else 0.0))
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def layer_index(z, gi, gf):
+    """The cell layer of height ``z``, clipped to the grid (`cell_index`'s ``iz``)."""
+    iz = int(math.floor((z - gf[2]) / gf[5]))
+    if iz < 0:
+        iz = 0
+    elif iz >= gi[2]:
+        iz = gi[2] - 1
+    return iz
+
+
 @njit(cache=True, _nrt=False)
 def cell_index(x, y, z, gi, gf):
     nx, ny, nz = gi[0], gi[1], gi[2]
     ix = int(x / gf[3])
     iy = int(y / gf[4])
-    iz = int(math.floor((z - gf[2]) / gf[5]))
+    iz = layer_index(z, gi, gf)
     if ix < 0:
         ix = 0
     elif ix >= nx:
@@ -121,10 +132,6 @@ def cell_index(x, y, z, gi, gf):
         iy = 0
     elif iy >= ny:
         iy = ny - 1
-    if iz < 0:
-        iz = 0
-    elif iz >= nz:
-        iz = nz - 1
     return (ix * ny + iy) * nz + iz
 
 
@@ -592,8 +599,7 @@ def make_lists(pos, cl, rmax, skin, skin_z, lead=0.0):
         [skin, skin_z, rl, below, 0.5 * skin, 0.5 * skin_z, rl + skin_z, (rl + skin) ** 2]
     )
     ref = pos.copy()
-    for i in range(n):
-        ref[i, 2] -= below
+    ref[:, 2] -= below
     rcl = build_cells(ref, np.ones(n, dtype=np.bool_), gi_r, gf_r)
     cells = np.empty(27, dtype=np.int64)
     cnt = np.zeros(n, dtype=np.int64)

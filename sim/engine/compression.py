@@ -42,10 +42,10 @@ same proposal and acceptance, restricted to the sphere's tile, with a random shi
 the tiling every ``tile_sweeps`` sweeps; the tiles of one colour run on several threads,
 and every tile draws from its own stream, so the result does not depend on the thread
 count. A tile's positions, references and lists stay in cache instead of each trial
-missing it, for ``tile_sweeps`` sweeps per draw of the tiling. A box too narrow for tiles is cut
-into slabs of whole cell layers instead. With at most ``block`` mobile spheres (or a
-box too narrow for tiles and too low for two slabs) the trial sphere is drawn
-uniformly among all of them, on one thread, from the stage's stream.
+missing it, for ``tile_sweeps`` sweeps per draw of the tiling. A box too narrow for
+tiles is cut into slabs of whole cell layers instead. With at most ``block`` mobile
+spheres (or a box too narrow for tiles and too low for two slabs) the trial sphere is
+drawn uniformly among all of them, on one thread, from the stage's stream.
 
 **Memory layout.** Each sphere's position and reference sit in one 64-byte row of a
 work array, and each list row starts with its length, so that a trial touches about one

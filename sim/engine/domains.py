@@ -84,7 +84,7 @@ import os
 import numpy as np
 from numba import njit, prange
 
-from .cells import wrap_coord
+from .cells import layer_index, wrap_coord
 from .compression import (
     _X,
     ACCEPTED,
@@ -177,17 +177,10 @@ def _tile_of(x, y, wx, wy, colx, coly, ty):
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def _slab_of(z, colz, z0, wz):
-    """The slab index of height ``z``: ``colz`` gives the slab of each cell layer under
-    the tiling's shift, ``z0`` and ``wz`` the grid's bottom and layer height (layers
-    clipped to the grid, as `sim.engine.cells.cell_index` counts them)."""
-    nz = colz.shape[0] - 1
-    iz = int(math.floor((z - z0) / wz))
-    if iz < 0:
-        iz = 0
-    elif iz >= nz:
-        iz = nz - 1
-    return colz[iz]
+def _slab_of(z, colz, gi, gf):
+    """The slab index of height ``z``: ``colz`` gives the slab of each cell layer of the
+    grid ``(gi, gf)`` under the tiling's shift (`sim.engine.cells.layer_index`)."""
+    return colz[layer_index(z, gi, gf)]
 
 
 @njit(cache=True)
@@ -201,7 +194,7 @@ def _shifted_columns(out, tmap, shift):
 
 
 @njit(cache=True)
-def _assign(W, mobile, gf, colx, coly, ty, colz, tz, start, members, label):
+def _assign(W, mobile, gi, gf, colx, coly, ty, colz, tz, start, members, label):
     """Bucket the mobile spheres (in the order of ``mobile``) by tile: tile T holds
     ``members[start[T]:start[T + 1]]`` (labels ``(column tile) tz + slab``)."""
     lx = gf[0]
@@ -216,7 +209,7 @@ def _assign(W, mobile, gf, colx, coly, ty, colz, tz, start, members, label):
         y = wrap_coord(W[i, _X + 1], ly)
         t = _tile_of(x, y, wx, wy, colx, coly, ty) * tz
         if tz > 1:
-            t += _slab_of(W[i, _X + 2], colz, gf[2], gf[5])
+            t += _slab_of(W[i, _X + 2], colz, gi, gf)
         label[a] = t
         start[t + 1] += 1
     for t in range(nt):
@@ -258,8 +251,6 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells, s, 
     ly = rcl.gf[1]
     wx = rcl.gf[3]
     wy = rcl.gf[4]
-    zg = rcl.gf[2]
-    wz = rcl.gf[5]
     half2 = 0.25 * skin * skin
     # the tile's extent: a point more than _EDGE inside it is in it (no rounding of
     # x / wx can move it across a column face), a point nearer its edges asks _tile_of;
@@ -297,7 +288,7 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells, s, 
         ):
             boundary += 1
             continue
-        if tz > 1 and _slab_of(z, colz, zg, wz) != slab:
+        if tz > 1 and _slab_of(z, colz, rcl.gi, rcl.gf) != slab:
             boundary += 1
             continue
         if _near_reference(i, x, y, z, W, lx, ly, half2):
@@ -459,7 +450,7 @@ def _tiled_kernel(
         _shifted_columns(colx, txmap, sx)
         _shifted_columns(coly, tymap, sy)
         _shifted_columns(colz, tzmap, sz)
-        _assign(W, mobile, gf, colx, coly, ty, colz, tz, start, members, label)
+        _assign(W, mobile, gi, gf, colx, coly, ty, colz, tz, start, members, label)
         geo = (colx, coly, ty, colz, tz, delta, temp, skin, reps)
         for c in range(ncol):
             tiles = colours[order[c]]
@@ -514,9 +505,7 @@ def mc_compress_tiled(
     root = np.random.SeedSequence(seed)
     master = stream_state(root.spawn(1)[0])
     states = np.stack([stream_state(c) for c in root.spawn(tx * ty * tz)])
-    per_colour = 1
-    for t in (tx, ty, tz):
-        per_colour *= t // (2 if t > 1 else 1)
+    per_colour = _colours(tx, ty, tz).shape[1]
     parallel = threads > 1 and per_colour >= 2
     before = numba.get_num_threads()
     if parallel:

@@ -204,6 +204,32 @@ def test_the_lists_never_decide(gas):
         assert o[:3] == o1[:3] and o[4] == o1[4] and np.array_equal(q, q1), (skin, start)
 
 
+def _dilute(n, side, z_span, seed):
+    """``n`` spheres at random in a ``side`` x ``side`` d cell, evenly spread over
+    ``z_span`` d from 10 d above the floor, on a grid of 1.4 d cells up to 61 d."""
+    rng = np.random.default_rng(seed)
+    z = 10 + z_span * np.arange(n) / n
+    pos = np.column_stack([rng.uniform(0, side, n), rng.uniform(0, side, n), z])
+    gi, gf = make_grid(side, side, 0.0, 61.0, 1.4 + 1e-9)
+    return pos, np.arange(n, dtype=np.int64), gi, gf
+
+
+def _assert_losses(pos, mobile, gi, gf, p):
+    """Ten runs of 100 sweeps at T = 1000, delta = 1, block = 20: every trial counted,
+    and the mean count of trials lost at tile faces within 4 standard errors (their
+    spread / sqrt(10)) of ``p`` times the trials."""
+    runs = [
+        comp.mc_compress(pos.copy(), mobile, gi, gf, 1.0, 1000.0, 100, 0, 0.0, s, 0.4, block=20)
+        for s in range(10)
+    ]
+    tried = runs[0][1]
+    assert all(o[1] == tried == 100 * mobile.size for o in runs)
+    counts = np.array([o[4] for o in runs], dtype=float)
+    expected = tried * p
+    se = counts.std(ddof=1) / np.sqrt(counts.size)
+    assert abs(counts.mean() - expected) < 4 * se, (counts, expected, se)
+
+
 def test_boundary_losses_follow_the_tile_widths():
     """500 spheres at random in a 31.2 x 31.2 d cell, 10-60 d above the floor (dilute:
     fraction 0.013), T = 1000 (a rise is rejected with probability ~delta / 8T = 1e-4),
@@ -214,29 +240,16 @@ def test_boundary_losses_follow_the_tile_widths():
     100 sweeps (~3150 expected each; their spread, ~2 binomial standard errors, also
     holds the fluctuations of where the spheres sit): the mean count is within 4
     standard errors (spread / sqrt(10)) of the expectation."""
-    rng = np.random.default_rng(2)
-    n, side = 500, SIDE
-    z = 10 + 50 * np.arange(n) / n
-    pos = np.column_stack([rng.uniform(0, side, n), rng.uniform(0, side, n), z])
-    mobile = np.arange(n, dtype=np.int64)
-    gi, gf = make_grid(side, side, 0.0, 61.0, 1.4 + 1e-9)
-    assert dom.tile_layout(gi, n, 20) == (4, 4, 1)
-    runs = [
-        comp.mc_compress(pos.copy(), mobile, gi, gf, 1.0, 1000.0, 100, 0, 0.0, s, 0.4, block=20)
-        for s in range(10)
-    ]
-    tried = runs[0][1]
-    assert all(o[1] == tried == 100 * n for o in runs)
-    counts = np.array([o[4] for o in runs], dtype=float)
+    side = SIDE
+    pos, mobile, gi, gf = _dilute(500, side, 50.0, 2)
+    assert dom.tile_layout(gi, mobile.size, 20) == (4, 4, 1)
     cols = np.bincount(dom._column_tiles(int(gi[0]), 4))
     assert list(cols) == [6, 5, 6, 5]
     widths = cols * gf[3]
     q = 1.0 / 4.0
     lx, ly = np.meshgrid(widths, widths)
     p = np.sum(lx * ly / side**2 * (1 - (1 - q / lx) * (1 - q / ly)))
-    expected = tried * p
-    se = counts.std(ddof=1) / np.sqrt(counts.size)
-    assert abs(counts.mean() - expected) < 4 * se, (counts, expected, se)
+    _assert_losses(pos, mobile, gi, gf, p)
 
 
 def test_one_tile_is_the_uniform_choice(gas):
@@ -337,22 +350,7 @@ def test_slab_losses_follow_the_layer_count():
     ``tz E|dz| / H`` (``E|dz| = delta / 4``), whatever the slabs' thicknesses. Ten runs
     of 100 sweeps (~250 losses expected each): the mean count is within 4 standard
     errors (their spread / sqrt(10)) of the expectation."""
-    rng = np.random.default_rng(3)
-    n, side = 100, 7.8
-    z = 10 + 45 * np.arange(n) / n
-    pos = np.column_stack([rng.uniform(0, side, n), rng.uniform(0, side, n), z])
-    mobile = np.arange(n, dtype=np.int64)
-    gi, gf = make_grid(side, side, 0.0, 61.0, 1.4 + 1e-9)
+    pos, mobile, gi, gf = _dilute(100, 7.8, 45.0, 3)
     assert int(gi[2]) == 44
-    tz = dom.tile_layout(gi, n, 20)[2]
-    assert dom.tile_layout(gi, n, 20) == (1, 1, 6)
-    runs = [
-        comp.mc_compress(pos.copy(), mobile, gi, gf, 1.0, 1000.0, 100, 0, 0.0, s, 0.4, block=20)
-        for s in range(10)
-    ]
-    tried = runs[0][1]
-    assert all(o[1] == tried == 100 * n for o in runs)
-    counts = np.array([o[4] for o in runs], dtype=float)
-    expected = tried * tz * 0.25 / (gi[2] * gf[5])
-    se = counts.std(ddof=1) / np.sqrt(counts.size)
-    assert abs(counts.mean() - expected) < 4 * se, (counts, expected, se)
+    assert dom.tile_layout(gi, mobile.size, 20) == (1, 1, 6)
+    _assert_losses(pos, mobile, gi, gf, 6 * 0.25 / (gi[2] * gf[5]))
