@@ -12,14 +12,27 @@ sweeps, stop if the mean mobile height fell by less than ``tol``.
 kept with per-sphere reference positions ``ref`` and the invariant: two spheres whose
 references are closer than ``1 + skin`` are in each other's list. Every sphere stays
 within ``skin / 2`` of its reference: a trial farther than that from ``ref_i`` first
-re-references sphere i (``ref_i`` := its position; its list rebuilt from a cell list of
-the references, i added to or removed from its neighbours' lists). A trial at ``x``
+re-references sphere i (``ref_i`` := its position lowered by ``MC_LEAD skin / 2``; its
+list rebuilt from a cell list of the references, i added to or removed from its
+neighbours' lists). A trial at ``x``
 within ``skin / 2`` of ``ref_i`` is then tested exactly: a sphere j within 1 of ``x``
 has ``|ref_i - ref_j| < 1 + skin`` and is in i's list. Only the spheres that move far
 (the surface, the top of a dilated column) pay for list updates, and no global rebuild
 is triggered by a few fast spheres. The lists only decide which pairs are tested,
 never the outcome, so the accepted moves, and the random stream, are those of a test
 against every sphere: the result does not depend on ``skin``.
+
+**References below the spheres.** The compression moves the spheres down (a cycle's
+dilation lifts them, gravity brings them back), so a reference is put ``MC_LEAD = 0.55``
+of ``skin / 2`` (0.11 d) below its sphere: a sphere then drifts 0.31 d down from it
+before the next re-reference instead of 0.2 d. 0.55 is about the largest lead that
+keeps every trial of a freshly re-referenced sphere within ``skin / 2`` of the new
+reference (a trial moves it at most ``sqrt(3) delta / 2`` = 0.087 d at the default
+``delta`` = 0.1), so that it never needs the reference-cell test. The MC of a
+2200-sphere cycle: 13 760 re-references instead of 21 086 and 1.09 x faster (the same
+kernel with and without, alternated in one process; 1.08 x at 10^4 and 10^5 spheres).
+Every sphere still lies within ``skin / 2`` of its reference, so the lists, and the
+result, are unchanged bit for bit.
 
 References are at least ``1 - skin`` apart (each sphere is within ``skin / 2`` of its
 own), so a list holds at most ``((3 + skin) / (1 - skin))^3`` spheres
@@ -87,6 +100,9 @@ MC_LIST_START = 47
 #: The MC's random streams (`mc_compress`), and the one `sim.restructure` uses.
 GENERATORS = ("xoshiro256**", "mt19937")
 MC_GENERATOR = "xoshiro256**"
+#: How far below a sphere its reference is put at a (re-)reference, as a fraction of
+#: ``skin / 2`` (module docstring, "Neighbour lists"; `mc_compress`'s ``lead``).
+MC_LEAD = 0.55
 
 # columns of the work array W: position (0-2) and reference (3-5) of each sphere, the
 # mark of a re-reference (6, `_rereference`) and the sphere's re-references so far (7)
@@ -175,8 +191,9 @@ def _all_lists(W, mobile, rcl, is_mobile, nbl, cells, rlist):
 
 
 @njit(cache=True, _nrt=False)
-def _rereference(i, W, rcl, is_mobile, nbl, cells, rlist):
-    """Move sphere i's reference to its position and restore the list invariant.
+def _rereference(i, W, rcl, is_mobile, nbl, cells, rlist, lead_z):
+    """Move sphere i's reference to ``lead_z`` below its position and restore the list
+    invariant.
 
     Only the lists of the neighbours that leave or enter i's list change: an old
     neighbour still in reach of the new reference (the same test, to the bit, as the
@@ -191,7 +208,7 @@ def _rereference(i, W, rcl, is_mobile, nbl, cells, rlist):
     mark = W[i, _NREF] * n + (i + 1)
     W[i, _R] = W[i, _X]
     W[i, _R + 1] = W[i, _X + 1]
-    W[i, _R + 2] = W[i, _X + 2]
+    W[i, _R + 2] = W[i, _X + 2] - lead_z
     c = cell_index(W[i, _R], W[i, _R + 1], W[i, _R + 2], rcl.gi, rcl.gf)
     if c != rcl.cell[i]:
         cell_remove(i, rcl)
@@ -251,6 +268,7 @@ def mc_compress(
     threads: int = 1,
     tile_sweeps: int = 1,
     tile_size: int | None = None,
+    lead: float = MC_LEAD,
 ) -> tuple[int, int, int, int, int]:
     """The Metropolis compression (module docstring) on the grid ``(gi, gf)`` (cell
     sides ``>= 1 + skin``; lists of initial capacity ``list_start``). Moves ``pos`` in
@@ -272,7 +290,11 @@ def mc_compress(
     is given (`sim.engine.domains`; xoshiro256** only), ``tile_sweeps`` sweeps per draw of the
     tiling (default 1 here; `sim.RestructureParams.mc_tile_sweeps` is what
     `sim.restructure` passes), the tiles of one colour on ``threads`` threads: the result
-    does not depend on ``threads``."""
+    does not depend on ``threads``.
+
+    ``lead`` (in ``[0, 1)``, default `MC_LEAD`): each reference is put ``lead skin / 2``
+    below its sphere (module docstring); it changes the number of re-references, never
+    the result."""
     gen = MC_GENERATOR if generator is None else generator
     if gen not in GENERATORS:
         raise ValueError(f"mc_compress: generator must be one of {GENERATORS}, got {gen!r}")
@@ -286,6 +308,10 @@ def mc_compress(
     _require_count("tile_sweeps", tile_sweeps)
     if tile_size is not None:
         _require_count("tile_size", tile_size)
+    number = isinstance(lead, (int, float, np.floating)) and not isinstance(lead, bool)
+    if not (number and 0.0 <= lead < 1.0):
+        raise ValueError(f"mc_compress: lead must be a number in [0, 1), got {lead!r}")
+    lead_z = float(lead) * 0.5 * skin
     # (domains builds on this module)
     from .domains import mc_compress_tiled, tile_layout, tile_spheres
 
@@ -297,10 +323,10 @@ def mc_compress(
                 "xoshiro256** streams only; generator 'mt19937' needs block=None"
             )
         args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin)
-        return mc_compress_tiled(*args, per_tile, int(threads), list_start, tile_sweeps)
+        return mc_compress_tiled(*args, per_tile, int(threads), list_start, tile_sweeps, lead_z)
     state = stream_state(0 if legacy else seed)
     args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, state, legacy)
-    return (*_mc_kernel(*args, skin, list_start), 0)
+    return (*_mc_kernel(*args, skin, list_start, lead_z), 0)
 
 
 @njit(cache=True, inline="always", _nrt=False)
@@ -360,7 +386,7 @@ ACCEPTED_GROW = 3
 
 
 @njit(cache=True, _nrt=False)
-def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin):
+def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z):
     """The geometric part of a trial of sphere i to the (wrapped) point ``(x, y, z)``,
     whose floor and Metropolis tests passed: re-reference i first if the trial lies
     farther than ``skin / 2`` from its reference (module docstring), test the overlaps,
@@ -370,7 +396,9 @@ def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin):
     Returns the outcome and the re-references made. When a list fills up during a
     re-reference the outcome says so: ``GROW_THEN_RETRY`` (grow the lists, rebuild them
     from the references and call again with the same point: the trial goes on where it
-    stopped) or ``ACCEPTED_GROW`` (accepted; grow and rebuild the lists)."""
+    stopped) or ``ACCEPTED_GROW`` (accepted; grow and rebuild the lists). A
+    re-reference puts the reference ``lead_z`` below the sphere; a sphere still where
+    its last re-reference left it is not re-referenced again."""
     lx = rcl.gf[0]
     ly = rcl.gf[1]
     hx = 0.5 * lx
@@ -383,10 +411,12 @@ def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin):
     ez = z - W[i, _R + 2]
     e2 = ex * ex + ey * ey + ez * ez
     if e2 > half2 and (
-        W[i, _X] != W[i, _R] or W[i, _X + 1] != W[i, _R + 1] or W[i, _X + 2] != W[i, _R + 2]
+        W[i, _X] != W[i, _R]
+        or W[i, _X + 1] != W[i, _R + 1]
+        or W[i, _X + 2] - lead_z != W[i, _R + 2]
     ):
         rerefs += 1
-        if not _rereference(i, W, rcl, is_mobile, nbl, cells, rlist):
+        if not _rereference(i, W, rcl, is_mobile, nbl, cells, rlist, lead_z):
             return GROW_THEN_RETRY, rerefs
         ex = min_image(x - W[i, _R], hx, lx)
         ey = min_image(y - W[i, _R + 1], hy, ly)
@@ -403,7 +433,7 @@ def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin):
     if e2 > half2:
         # keep every sphere within skin / 2 of its reference
         rerefs += 1
-        if not _rereference(i, W, rcl, is_mobile, nbl, cells, rlist):
+        if not _rereference(i, W, rcl, is_mobile, nbl, cells, rlist, lead_z):
             return ACCEPTED_GROW, rerefs
     return ACCEPTED, rerefs
 
@@ -420,9 +450,10 @@ def _grow_all(nbl, W, mobile, rcl, is_mobile, cells, rlist, bound):
 
 
 @njit(cache=True)
-def work_arrays(pos, mobile, gi, gf, skin, capacity):
-    """The MC's work array ``W`` (positions and references, module docstring), the cell
-    list of the references, the mobile mask and the neighbour lists (``capacity``
+def work_arrays(pos, mobile, gi, gf, skin, capacity, lead_z):
+    """The MC's work array ``W`` (positions and references ``lead_z`` below them, module
+    docstring), the cell list of the references, the mobile mask and the neighbour lists
+    (``capacity``
     entries each, grown towards `list_capacity` if needed; empty when a list outgrew
     it, only possible with overlapping spheres)."""
     n = pos.shape[0]
@@ -431,6 +462,7 @@ def work_arrays(pos, mobile, gi, gf, skin, capacity):
         for d in range(3):
             W[k, _X + d] = pos[k, d]
             W[k, _R + d] = pos[k, d]
+        W[k, _R + 2] = pos[k, 2] - lead_z
     rcl = empty_cells(n, gi, gf)
     for k in range(n):
         cell_insert(k, cell_index(W[k, _R], W[k, _R + 1], W[k, _R + 2], gi, gf), rcl)
@@ -470,6 +502,7 @@ def _mc_kernel(
     legacy,
     skin,
     list_start,
+    lead_z,
 ):
     """`mc_compress` with the uniform choice of the trial sphere (``legacy``: numba's
     global generator seeded with ``seed``; else the xoshiro256** stream with state
@@ -480,7 +513,7 @@ def _mc_kernel(
     nm = mobile.shape[0]
     lx = gf[0]
     ly = gf[1]
-    W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, list_start)
+    W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, list_start, lead_z)
     if nbl.shape[0] == 0:
         return -1, 0, 0, 0
     bound = list_capacity(skin)
@@ -522,14 +555,14 @@ def _mc_kernel(
                     _place(i, x, y, z, W)
                     acc += 1
                 continue
-            res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin)
+            res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z)
             rerefs += rr
             if res >= GROW_THEN_RETRY:
                 nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, cells, 1.0 + skin, bound)
                 if nbl.shape[0] == 0:
                     return -1, 0, 0, 0
                 if res == GROW_THEN_RETRY:
-                    res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin)
+                    res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z)
                     rerefs += rr
             if res == ACCEPTED or res == ACCEPTED_GROW:
                 acc += 1

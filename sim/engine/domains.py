@@ -246,7 +246,7 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells, s, 
     """The ``k n_T`` trials of tile T (module docstring; ``k`` the last entry of ``geo``)
     from its stream ``s``; adds accepted, tried, re-references and trials rejected at
     the tile boundary to ``tally[T]``. Returns False if a list outgrew its bound."""
-    colx, coly, ty, colz, tz, delta, temp, skin, reps = geo
+    colx, coly, ty, colz, tz, delta, temp, skin, lead_z, reps = geo
     lx = rcl.gf[0]
     ly = rcl.gf[1]
     wx = rcl.gf[3]
@@ -297,7 +297,7 @@ def _run_tile(T, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells, s, 
                 _place(i, x, y, z, W)
                 acc += 1
             continue
-        res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin)
+        res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z)
         rerefs += rr
         if res == ACCEPTED:
             acc += 1
@@ -401,6 +401,7 @@ def _tiled_kernel(
     parallel,
     capacity,
     tile_sweeps,
+    lead_z,
 ):
     """The sweeps (module docstring), ``tile_sweeps`` of them per tiling, with neighbour
     lists of ``capacity`` entries; moves ``pos`` only at the end. ``accepted`` is -2
@@ -413,7 +414,7 @@ def _tiled_kernel(
     ny = gi[1]
     nz = gi[2]
     bound = list_capacity(skin)
-    W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, capacity)
+    W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, capacity, lead_z)
     if nbl.shape[0] == 0:
         return -1, 0, 0, 0, 0
     full = -1 if nbl.shape[1] - 1 >= bound else -2
@@ -451,7 +452,7 @@ def _tiled_kernel(
         _shifted_columns(coly, tymap, sy)
         _shifted_columns(colz, tzmap, sz)
         _assign(W, mobile, gi, gf, colx, coly, ty, colz, tz, start, members, label)
-        geo = (colx, coly, ty, colz, tz, delta, temp, skin, reps)
+        geo = (colx, coly, ty, colz, tz, delta, temp, skin, lead_z, reps)
         for c in range(ncol):
             tiles = colours[order[c]]
             args = (tiles, geo, start, members, W, rcl, mobile, is_mobile, nbl, cells)
@@ -491,6 +492,7 @@ def mc_compress_tiled(
     threads: int,
     list_start: int = MC_LIST_START,
     tile_sweeps: int = 1,
+    lead_z: float = 0.0,
 ) -> tuple[int, int, int, int, int]:
     """The compression on checkerboard tiles of at most about ``block`` mobile spheres
     (module docstring; `sim.engine.compression.mc_compress` validates the arguments and
@@ -498,7 +500,8 @@ def mc_compress_tiled(
     tiling, the tiles of a colour on ``threads`` threads (the result does not depend on
     it). Returns ``(accepted, tried, sweeps_done, rereferences, boundary)``, the last the
     trials rejected for leaving their tile; ``accepted = -1`` if a list outgrew its bound
-    (only possible with overlapping spheres). Lists start with ``list_start`` entries."""
+    (only possible with overlapping spheres). Lists start with ``list_start`` entries,
+    references ``lead_z`` below the spheres (`sim.engine.compression.MC_LEAD`)."""
     import numba
 
     tx, ty, tz = tile_layout(gi, int(mobile.shape[0]), block)
@@ -518,7 +521,16 @@ def mc_compress_tiled(
             # result: the lists decide which pairs are tested, never the outcome)
             args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, master.copy())
             out = _tiled_kernel(
-                *args, states.copy(), skin, tx, ty, tz, parallel, capacity, tile_sweeps
+                *args,
+                states.copy(),
+                skin,
+                tx,
+                ty,
+                tz,
+                parallel,
+                capacity,
+                tile_sweeps,
+                lead_z,
             )
             if out[0] != -2:
                 return out

@@ -23,11 +23,13 @@ def dilated():
     return pos, mobile
 
 
-def _run(pos, mobile, *, skin, delta=0.1, list_start=comp.MC_LIST_START, sweeps=40):
+def _run(
+    pos, mobile, *, skin, delta=0.1, list_start=comp.MC_LIST_START, sweeps=40, lead=comp.MC_LEAD
+):
     q = pos.copy()
     gi, gf = make_grid(6.0, 6.0, q[:, 2].min() - 0.5, q[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
-    out = comp.mc_compress(q, mobile, gi, gf, delta, 0.02, sweeps, 0, 0.0, 7, skin, list_start)
-    return q, out
+    args = (q, mobile, gi, gf, delta, 0.02, sweeps, 0, 0.0, 7, skin, list_start)
+    return q, comp.mc_compress(*args, lead=lead)
 
 
 def _min_distance(q):
@@ -41,14 +43,19 @@ def _min_distance(q):
 @pytest.mark.parametrize("delta", [0.1, 0.6])
 def test_result_does_not_depend_on_the_lists(dilated, delta):
     """Skins 0.1 and 0.6 (many and few re-references; with delta = 0.6 most trials are
-    longer than skin / 2 and go through the reference-cell test) and lists that start
-    with room for 2 neighbours (grown many times) give the same accepted moves, bit for
-    bit, and a packing without overlaps (beyond the 1e-9 d round-off that the deposit's
-    exact contacts carry)."""
+    longer than skin / 2 and go through the reference-cell test), lists that start
+    with room for 2 neighbours (grown many times) and references put at other depths
+    below the spheres (leads 0 and 0.99 of skin / 2, against the default `MC_LEAD`; at
+    0.99 a trial just after a re-reference often leaves the sphere's skin / 2 and goes
+    through the reference-cell test) give the same accepted moves, bit for bit, and a
+    packing without overlaps (beyond the 1e-9 d round-off that the deposit's exact
+    contacts carry)."""
     pos, mobile = dilated
     ref, out = _run(pos, mobile, skin=0.4, delta=delta)
     assert out[0] > 0
-    for kw in (dict(skin=0.1), dict(skin=0.6), dict(skin=0.4, list_start=2)):
+    kws = [dict(skin=0.1), dict(skin=0.6), dict(skin=0.4, list_start=2)]
+    kws += [dict(skin=0.4, lead=0.0), dict(skin=0.4, lead=0.99), dict(skin=0.1, lead=0.99)]
+    for kw in kws:
         q, o = _run(pos, mobile, delta=delta, **kw)
         assert o[:3] == out[:3], kw
         assert np.array_equal(q, ref), kw
@@ -122,21 +129,27 @@ def test_tiles_sample_the_boltzmann_law():
     assert abs(zu.mean() - zb.mean()) < 4 * np.sqrt(2) * se
 
 
-def test_rereferences_keep_the_lists_exact(dilated):
-    """Random moves of random spheres, each re-referenced as the kernel does: afterwards
-    every list holds exactly the mobile or base spheres whose references lie within
-    ``1 + skin`` (minimum image), and the lists of mobile pairs are symmetric."""
+@pytest.mark.parametrize("lead", [0.0, comp.MC_LEAD])
+def test_rereferences_keep_the_lists_exact(dilated, lead):
+    """Random moves of random spheres, each re-referenced as the kernel does: every
+    reference starts and is put exactly ``lead skin / 2`` below its sphere, straight
+    under it, and afterwards every list holds exactly the mobile or base spheres whose
+    references lie within ``1 + skin`` (minimum image), and the lists of mobile pairs
+    are symmetric."""
     pos, mobile = dilated
     skin = 0.4
+    lead_z = lead * 0.5 * skin
     gi, gf = make_grid(6.0, 6.0, pos[:, 2].min() - 0.5, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
-    W, rcl, is_mobile, nbl = comp.work_arrays(pos.copy(), mobile, gi, gf, skin, 63)
+    W, rcl, is_mobile, nbl = comp.work_arrays(pos.copy(), mobile, gi, gf, skin, 63, lead_z)
+    assert np.array_equal(W[:, 3:5], pos[:, :2]) and np.array_equal(W[:, 5], pos[:, 2] - lead_z)
     cells = np.empty(27, dtype=np.int64)
     rng = np.random.default_rng(5)
     for i in rng.choice(mobile, size=600):
         W[i, :3] += rng.uniform(-0.2, 0.2, size=3) * [1.0, 1.0, 0.5]
         W[i, :2] %= 6.0
         W[i, 2] = max(W[i, 2], 0.5)
-        assert comp._rereference(i, W, rcl, is_mobile, nbl, cells, 1.0 + skin)
+        assert comp._rereference(i, W, rcl, is_mobile, nbl, cells, 1.0 + skin, lead_z)
+        assert np.array_equal(W[i, 3:6], W[i, :3] - [0.0, 0.0, lead_z])
     ref = W[:, 3:6]
     d = ref[:, None, :] - ref[None, :, :]
     d[..., :2] -= 6.0 * np.round(d[..., :2] / 6.0)
@@ -146,6 +159,30 @@ def test_rereferences_keep_the_lists_exact(dilated):
         got = set(nbl[i, 1 : nbl[i, 0] + 1].tolist())
         assert got == set(np.flatnonzero(near[i]).tolist()), i
         assert all(i in set(nbl[j, 1 : nbl[j, 0] + 1].tolist()) for j in got if is_mobile[j])
+
+
+def test_the_lead_saves_rereferences(dilated):
+    """The compression moves spheres down: with the references put `MC_LEAD` of skin / 2
+    below them, the 40 sweeps of the dilated packing re-reference fewer spheres than
+    with references at the spheres (lead 0), for the same moves (measured: 260 -> 131,
+    and 21 086 -> 13 760 in the MC of a 2200-sphere cycle). A lead of 0.99 puts a
+    freshly re-referenced sphere at the top of its skin / 2, so that a rise of its next
+    trial leaves it and re-references it again: more than the default (measured: 635)."""
+    pos, mobile = dilated
+    _, o0 = _run(pos, mobile, skin=0.4, lead=0.0)
+    _, o1 = _run(pos, mobile, skin=0.4)
+    _, o2 = _run(pos, mobile, skin=0.4, lead=0.99)
+    assert o0[:3] == o1[:3] == o2[:3]
+    print("re-references, leads 0, default, 0.99:", o0[3], o1[3], o2[3])
+    assert o1[3] < 0.85 * o0[3]
+    assert o2[3] > o1[3]
+
+
+@pytest.mark.parametrize("lead", [-0.1, 1.0, 2, float("nan"), True, "0.5"])
+def test_lead_is_validated(dilated, lead):
+    pos, mobile = dilated
+    with pytest.raises(ValueError, match="lead"):
+        _run(pos, mobile, skin=0.4, lead=lead)
 
 
 def test_metropolis_bounds_decide_as_exp():

@@ -190,18 +190,36 @@ def test_result_does_not_depend_on_the_numbering(gas):
 
 
 def test_the_lists_never_decide(gas):
-    """Other list skins (other references, lists and re-references) and lists that start
+    """Other list skins (other references, lists and re-references), lists that start
     with room for 2 neighbours (full at once: the stage runs again with longer lists,
-    until 47) give the same moves: the lists decide which pairs are tested, never the
-    outcome."""
+    until 47) and references put at other depths below the spheres (leads 0 and 0.99 of
+    skin / 2, against the default) give the same moves: the lists decide which pairs are
+    tested, never the outcome."""
     pos, mobile, gi, gf, _ = gas
     q1, o1 = _run(gas, 1)
-    for skin, start in ((0.1, comp.MC_LIST_START), (0.25, comp.MC_LIST_START), (0.4, 2)):
+    cases = [(0.1, comp.MC_LIST_START, comp.MC_LEAD), (0.25, comp.MC_LIST_START, 0.0)]
+    cases += [(0.4, 2, comp.MC_LEAD), (0.4, comp.MC_LIST_START, 0.0)]
+    cases += [(0.4, comp.MC_LIST_START, 0.99), (0.1, comp.MC_LIST_START, 0.99)]
+    for skin, start, lead in cases:
         q = pos.copy()
         o = comp.mc_compress(
-            q, mobile, gi, gf, 0.1, 0.02, 20, 0, 0.0, 9, skin, start, block=300, threads=2
+            q,
+            mobile,
+            gi,
+            gf,
+            0.1,
+            0.02,
+            20,
+            0,
+            0.0,
+            9,
+            skin,
+            start,
+            block=300,
+            threads=2,
+            lead=lead,
         )
-        assert o[:3] == o1[:3] and o[4] == o1[4] and np.array_equal(q, q1), (skin, start)
+        assert o[:3] == o1[:3] and o[4] == o1[4] and np.array_equal(q, q1), (skin, start, lead)
 
 
 def _dilute(n, side, z_span, seed):
