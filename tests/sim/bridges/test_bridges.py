@@ -294,6 +294,11 @@ def test_consistency_on_simulator_output(restructured):
     s = cat.summary()
     assert s["n_in_bridges"] == int((cat.labels >= 0).sum())
     assert s["n_mutual_pairs"] == pairs.shape[0]
+    # the spheres in bridges are those in mutual pairs: the steady-state comparisons of
+    # the simulator's variants (tests/sim/engine/test_mc_stream.py) follow the bridge
+    # fraction through `sim.mutual_fraction`
+    assert s["n_in_bridges"] > 0
+    assert s["fraction_in_bridges"] == sim.mutual_fraction(p)
 
 
 def test_end_to_end_rules_agree_on_paths(restructured):

@@ -104,8 +104,10 @@ def _block_stats(x, nblocks):
 
 def _assert_same_steady_state(a, b, cycles, nblocks, names=("a", "b")):
     """Block means of the (cycles, 3) series ``a`` and ``b`` (Z, bulk Phi, mutual
-    fraction) agree: blocks at least twice the integrated autocorrelation time, then a
-    two-sample z test, |z| < 2.94 on each of the three (1 % family-wise, Bonferroni)."""
+    fraction: the fraction of mobile spheres in mutual pairs, which is the fraction in
+    bridges, `sim.mutual_fraction`) agree: blocks at least twice the integrated
+    autocorrelation time, then a two-sample z test, |z| < 2.94 on each of the three (1 %
+    family-wise, Bonferroni)."""
     for series in (a, b):
         for k in range(3):
             assert 2 * sim.autocorrelation_time(series[:, k]) <= cycles // nblocks
