@@ -13,8 +13,9 @@ is its own) which also measures the baseline: one numpy brute-force pass of all 
 minimum-image pair distances of N = 2200 points (counting contacts), best of 5. The
 machine may be shared: compare ratios, not seconds. Everything runs on one thread, except
 with ``--threads K``: the MC of packings with more than ``mc_block`` mobile spheres then
-runs its tiles on K threads (`sim.engine.domains`; the same result), and its MC rates are
-per wall second.
+runs its tiles on K threads (`sim.engine.domains`), that of smaller ones has a second
+thread drawing its trials ahead (K >= 2, `sim.engine.compression`); the same results,
+and MC rates per wall second.
 
 Run: ``python benchmarks/bench_sim.py [--quick] [--sizes 500,2200] [--cycles K]
 [--mc-block K] [--mc-tile-sweeps K] [--mc-tile-size K] [--parallel] [--interleave K]``
@@ -298,7 +299,8 @@ def main() -> None:
         "--threads",
         type=int,
         default=1,
-        help="threads of the MC's tiles (N_mobile > mc_block; default 1)",
+        help="threads of the MC: its tiles (N_mobile > mc_block), else a second thread "
+        "drawing its trials ahead (default 1)",
     )
     ap.add_argument(
         "--interleave",

@@ -58,7 +58,19 @@ count. A tile's positions, references and lists stay in cache instead of each tr
 missing it, for ``tile_sweeps`` sweeps per draw of the tiling. A box too narrow for
 tiles is cut into slabs of whole cell layers instead. With at most ``block`` mobile
 spheres (or a box too narrow for tiles and too low for two slabs) the trial sphere is
-drawn uniformly among all of them, on one thread, from the stage's stream.
+drawn uniformly among all of them, from the stage's stream.
+
+**Trials drawn ahead.** Which numbers a trial draws (the sphere, three displacements,
+and the Metropolis uniform for a rise) and whether the Metropolis test rejects it
+depend on the stream alone: a rise cannot take a sphere under the floor. With the
+uniform choice and two threads or more (`mc_compress`'s ``threads``), a second thread
+draws the trials of the next block of sweeps and applies the Metropolis test
+(`_draw_trials`; blocks of 1, 2, 4, ... sweeps up to `AHEAD_TRIALS` trials, none across
+an early-stop window) while the first runs the floor test and the geometry of the
+current block (`_apply_trials`): the same trials in the same order, the result of one
+thread bit for bit. Drawing and the Metropolis test are ~20 % of the MC of a
+2200-sphere cycle; on two threads it took 40 ms instead of 51 ms (1.25 x, alternated in
+one process), the cycle 0.39 b instead of 0.43-0.45 b (`bench_sim.py --threads 2`).
 
 **Memory layout.** Each sphere's position and reference sit in one 64-byte row of a
 work array, and each list row starts with its length, so that a trial touches about one
@@ -289,8 +301,9 @@ def mc_compress(
     ``min(block, tile_size)`` (`sim.RestructureParams.mc_tile_size`) when ``tile_size``
     is given (`sim.engine.domains`; xoshiro256** only), ``tile_sweeps`` sweeps per draw of the
     tiling (default 1 here; `sim.RestructureParams.mc_tile_sweeps` is what
-    `sim.restructure` passes), the tiles of one colour on ``threads`` threads: the result
-    does not depend on ``threads``.
+    `sim.restructure` passes), the tiles of one colour on ``threads`` threads. Without
+    tiles, ``threads >= 2`` (xoshiro256** only) has a second thread draw the trials
+    ahead (module docstring). The result does not depend on ``threads``.
 
     ``lead`` (in ``[0, 1)``, default `MC_LEAD`): each reference is put ``lead skin / 2``
     below its sphere (module docstring); it changes the number of re-references, never
@@ -325,6 +338,9 @@ def mc_compress(
         args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, skin)
         return mc_compress_tiled(*args, per_tile, int(threads), list_start, tile_sweeps, lead_z)
     state = stream_state(0 if legacy else seed)
+    if not legacy and threads > 1 and nm > 0 and sweeps > 0:
+        args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, state, skin)
+        return (*_mc_drawn_ahead(*args, list_start, lead_z), 0)
     args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, seed, state, legacy)
     return (*_mc_kernel(*args, skin, list_start, lead_z), 0)
 
@@ -576,6 +592,152 @@ def _mc_kernel(
         for d in range(3):
             pos[k, d] = W[k, _X + d]
     return acc, tried, done, rerefs
+
+
+#: Most trials in a block drawn ahead (`_mc_drawn_ahead`; rounded to whole sweeps, at
+#: least one): two buffers of ~2 MB.
+AHEAD_TRIALS = 65536
+
+
+@njit(cache=True, nogil=True)
+def _draw_trials(state, mobile, delta, temp, count, sphere, move):
+    """The next ``count`` trials of the xoshiro256** stream ``state`` (advanced in place),
+    drawn as `_mc_kernel` draws them (the sphere, its three displacements, and the
+    Metropolis uniform for a rise only), less those the Metropolis test rejects:
+    ``sphere[:k]``, ``move[:k]`` get the ``k`` others, in order; returns ``k``. Which
+    numbers a trial draws, and whether the Metropolis test rejects it, depend on the
+    stream alone, never on the packing: a rise cannot take a sphere under the floor."""
+    nm = mobile.shape[0]
+    k = 0
+    for _t in range(count):
+        i = mobile[below(state, nm)]
+        dx = delta * (uniform(state) - 0.5)
+        dy = delta * (uniform(state) - 0.5)
+        dz = delta * (uniform(state) - 0.5)
+        if dz > 0.0 and metropolis_rejects(uniform(state), dz / temp):
+            continue
+        sphere[k] = i
+        move[k, 0] = dx
+        move[k, 1] = dy
+        move[k, 2] = dz
+        k += 1
+    return k
+
+
+@njit(cache=True, nogil=True)
+def _apply_trials(sphere, move, k, W, rcl, is_mobile, nbl, mobile, cells, skin, lead_z):
+    """The floor test and the geometry (`_mc_kernel`'s) of the ``k`` trials drawn by
+    `_draw_trials`, in order. Returns the accepted trials, the re-references and the
+    neighbour lists (grown if one filled up; empty when one outgrew its bound, only
+    possible with overlapping spheres)."""
+    lx = rcl.gf[0]
+    ly = rcl.gf[1]
+    half2 = 0.25 * skin * skin
+    bound = list_capacity(skin)
+    acc = 0
+    rerefs = 0
+    for a in range(k):
+        i = sphere[a]
+        z = W[i, _X + 2] + move[a, 2]
+        if z < 0.5:
+            continue
+        x = wrap_coord(W[i, _X] + move[a, 0], lx)
+        y = wrap_coord(W[i, _X + 1] + move[a, 1], ly)
+        if _near_reference(i, x, y, z, W, lx, ly, half2):
+            if not _hits(i, x, y, z, W, nbl, lx, ly):
+                _place(i, x, y, z, W)
+                acc += 1
+            continue
+        res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z)
+        rerefs += rr
+        if res >= GROW_THEN_RETRY:
+            nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, cells, 1.0 + skin, bound)
+            if nbl.shape[0] == 0:
+                return acc, rerefs, nbl
+            if res == GROW_THEN_RETRY:
+                res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z)
+                rerefs += rr
+        if res == ACCEPTED or res == ACCEPTED_GROW:
+            acc += 1
+    return acc, rerefs, nbl
+
+
+def ahead_blocks(sweeps: int, window: int, per_block: int) -> list[int]:
+    """The sweeps of each block of trials drawn ahead (`_mc_drawn_ahead`): 1, 2, 4, ...
+    up to ``per_block`` (the first block is drawn before any trial runs), none across
+    the end of an early-stop window of ``window`` sweeps (0: no window)."""
+    out = []
+    done = 0
+    size = 1
+    while done < sweeps:
+        s = min(size, sweeps - done)
+        if window > 0:
+            s = min(s, window - done % window)
+        out.append(s)
+        done += s
+        size = min(2 * size, per_block)
+    return out
+
+
+def _mc_drawn_ahead(
+    pos: np.ndarray,
+    mobile: np.ndarray,
+    gi: np.ndarray,
+    gf: np.ndarray,
+    delta: float,
+    temp: float,
+    sweeps: int,
+    window: int,
+    tol: float,
+    state: np.ndarray,
+    skin: float,
+    list_start: int,
+    lead_z: float,
+) -> tuple[int, int, int, int]:
+    """`_mc_kernel` with the uniform choice and the xoshiro256** stream, on two threads:
+    a second thread draws the trials of the next block of sweeps and applies the
+    Metropolis test (`_draw_trials`, which needs only the stream) while this one runs
+    the floor test and the geometry of the current block (`_apply_trials`). The same
+    trials in the same order: the result of `_mc_kernel`, bit for bit."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    nm = int(mobile.shape[0])
+    W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, list_start, lead_z)
+    if nbl.shape[0] == 0:
+        return -1, 0, 0, 0
+    per_block = max(1, AHEAD_TRIALS // nm)
+    blocks = ahead_blocks(sweeps, window, per_block)
+    cap = nm * min(per_block, max(blocks))
+    bufs = [(np.empty(cap, dtype=np.int64), np.empty((cap, 3))) for _ in range(2)]
+    cells = np.empty(27, dtype=np.int64)
+    acc = 0
+    rerefs = 0
+    done = 0
+    z_ref = mean_height(W, mobile)
+    with ThreadPoolExecutor(max_workers=1) as ahead:
+        drawn = ahead.submit(_draw_trials, state, mobile, delta, temp, nm * blocks[0], *bufs[0])
+        for b, s in enumerate(blocks):
+            k = drawn.result()
+            if b + 1 < len(blocks):
+                nxt = bufs[(b + 1) % 2]
+                drawn = ahead.submit(
+                    _draw_trials, state, mobile, delta, temp, nm * blocks[b + 1], *nxt
+                )
+            a, r, nbl = _apply_trials(
+                *bufs[b % 2], k, W, rcl, is_mobile, nbl, mobile, cells, skin, lead_z
+            )
+            if nbl.shape[0] == 0:
+                return -1, 0, 0, 0
+            acc += a
+            rerefs += r
+            done += s
+            if window > 0 and done % window == 0:
+                zm = mean_height(W, mobile)
+                if z_ref - zm < tol:
+                    break
+                z_ref = zm
+    pos[:] = W[:, _X : _X + 3]
+    return acc, nm * done, done, rerefs
 
 
 @njit(cache=True, _nrt=False)

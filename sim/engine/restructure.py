@@ -99,12 +99,15 @@ class RestructureParams:
       falls by less than `mc_stop_tol` over `mc_stop_window` sweeps (0 disables).
     - `mc_block`: how the MC picks its trial spheres. With ``N_mobile <= mc_block`` (the
       default 8192 covers the paper's N = 2200), every trial picks a mobile sphere
-      uniformly at random, on one thread. Larger packings run their trials on
-      checkerboard tiles of at most about ``min(mc_block, mc_tile_size)`` spheres
-      (`sim.engine.domains`): every trial is still a single-sphere Metropolis move,
-      restricted to its sphere's tile (the tiling shifts at random every
-      `mc_tile_sweeps` sweeps, so the chain keeps the Boltzmann law and crosses every
-      boundary), and each sphere gets one trial per sweep in expectation; the order of
+      uniformly at random; with two threads or more a second thread draws the trials
+      of the next block of sweeps and applies their Metropolis test, which depend on
+      the random stream alone, while the first runs the geometry (the same trials,
+      bit for bit; `sim.engine.compression`, "Trials drawn ahead"). Larger packings
+      run their trials on checkerboard tiles of at most about ``min(mc_block,
+      mc_tile_size)`` spheres (`sim.engine.domains`): every trial is still a
+      single-sphere Metropolis move, restricted to its sphere's tile (the tiling shifts
+      at random every `mc_tile_sweeps` sweeps, so the chain keeps the Boltzmann law and
+      crosses every boundary), and each sphere gets one trial per sweep in expectation; the order of
       the trials changes and trials leaving their tile are lost
       (`CycleInfo.mc_boundary_rejections`; 0.5 % of them at 10^5 spheres). The tiles
       of one colour run on several threads (`restructure`'s ``threads``) with the same
@@ -445,7 +448,8 @@ def _check_threads(threads: Any, name: str) -> int:
 
 
 def mc_threads(threads: int | None = None) -> int:
-    """The threads the MC's tiles run on: ``threads`` if given (`_check_threads`), else
+    """The threads the MC runs on (its tiles, or a second thread drawing its trials
+    ahead; `restructure`): ``threads`` if given (`_check_threads`), else
     numba's thread count (``NUMBA_NUM_THREADS``, `set_mc_threads`; all cores by
     default). Only packings of more than `RestructureParams.mc_block` mobile spheres
     have tiles; the result never depends on the thread count."""
@@ -491,8 +495,9 @@ def restructure(
     `CycleInfo`. ``check=True`` runs `sim.check_packing` on the result and raises
     `sim.engine.invariants.PackingInvariantError` on a violation. ``threads``: how many
     threads run the MC's tiles when there are more than ``params.mc_block`` mobile
-    spheres (`sim.engine.domains`; default `mc_threads`); the result does not depend
-    on it.
+    spheres (`sim.engine.domains`), and with fewer, whether a second thread draws the
+    MC's trials ahead (two or more; `sim.engine.compression`); default `mc_threads`.
+    The result does not depend on it.
     """
     if params is None:
         params = RestructureParams()

@@ -165,9 +165,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--threads",
         type=int,
-        help="threads of the MC's tiles in this process when a packing has more than "
-        "mc_block mobile spheres (default: all cores; ensemble workers take cores / "
-        "workers each); no result depends on it",
+        help="threads of the MC in this process: its tiles when a packing has more than "
+        "mc_block mobile spheres, else a second thread drawing its trials ahead "
+        "(default: all cores; ensemble workers take cores / workers each); no result "
+        "depends on it",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 

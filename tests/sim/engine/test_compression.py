@@ -215,3 +215,78 @@ def test_metropolis_bounds_decide_as_exp():
             assert comp.metropolis_rejects(float(u), float(x)) == (u >= e), (u, x)
             checked += 1
     assert checked > 150000
+
+
+@pytest.mark.parametrize(
+    "sweeps, window, per_block",
+    [(300, 0, 29), (300, 0, 1), (7, 0, 8), (40, 10, 29), (45, 20, 4), (1, 5, 64), (64, 3, 64)],
+)
+def test_blocks_drawn_ahead(sweeps, window, per_block):
+    """The blocks of trials drawn ahead: 1, 2, 4, ... sweeps up to ``per_block``, all
+    the sweeps in all, none across the end of an early-stop window."""
+    blocks = comp.ahead_blocks(sweeps, window, per_block)
+    assert sum(blocks) == sweeps and min(blocks) >= 1 and max(blocks) <= per_block
+    assert blocks[0] == 1
+    ends = np.cumsum(blocks)
+    if window > 0:
+        starts = ends - np.array(blocks)
+        assert np.all(starts // window == (ends - 1) // window)
+    else:
+        for a, b in zip(blocks[:-2], blocks[1:-1], strict=True):
+            assert b == min(2 * a, per_block)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {},
+        {"list_start": 2},
+        {"delta": 0.6},
+        {"skin": 0.1, "sweeps": 25},
+        {"window": 5, "tol": 1e9, "sweeps": 40},
+        {"window": 4, "tol": -1e9, "sweeps": 13},
+        {"temp": 1e-4},
+    ],
+)
+def test_trials_drawn_ahead_are_the_same_chain(dilated, monkeypatch, kw):
+    """With two threads, one draws the trials of the next block of sweeps and applies
+    the Metropolis test while the other runs the geometry of the current one: the
+    moves, counts and re-references of one thread, bit for bit. Lists grown from 2
+    entries, long trials through the reference-cell test, a narrow skin, an early stop
+    in the middle of the run (tol huge: stops at the first window, sweeps_done 5) and
+    windows that never stop it, almost every rise rejected (T = 1e-4); blocks of at most
+    5 sweeps (`AHEAD_TRIALS`) so that the 40-sweep runs use both buffers many times."""
+    pos, mobile = dilated
+    monkeypatch.setattr(comp, "AHEAD_TRIALS", 5 * mobile.size)
+    kw = {"skin": 0.4, "delta": 0.1, "temp": 0.02, "sweeps": 40, "window": 0, "tol": 0.0, **kw}
+    skin = kw.pop("skin")
+    gi, gf = make_grid(6.0, 6.0, pos[:, 2].min() - 0.5, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
+    runs = []
+    for threads in (1, 2):
+        q = pos.copy()
+        args = (q, mobile, gi, gf, kw["delta"], kw["temp"], kw["sweeps"], kw["window"])
+        out = comp.mc_compress(
+            *args, kw["tol"], 7, skin, kw.get("list_start", comp.MC_LIST_START), threads=threads
+        )
+        runs.append((q, out))
+    (q1, o1), (q2, o2) = runs
+    assert o1 == o2 and np.array_equal(q1, q2), (o1, o2)
+    assert o1[0] > 0 and o1[1] == o1[2] * mobile.size
+    if kw["window"] and kw["tol"] > 0:
+        assert o1[2] == kw["window"]
+    else:
+        assert o1[2] == kw["sweeps"]
+
+
+def test_trials_drawn_ahead_report_overlapping_spheres():
+    """Spheres that overlap, 2000 in a 6 x 6 x 1.5 d slab (~430 references within 1.4 d
+    of each, more than the 182 a list of skin 0.4 can hold), give accepted = -1 on two
+    threads as on one."""
+    rng = np.random.default_rng(3)
+    n = 2000
+    pos = np.column_stack([rng.uniform(0, 6, n), rng.uniform(0, 6, n), rng.uniform(0.5, 2.0, n)])
+    mobile = np.arange(n, dtype=np.int64)
+    gi, gf = make_grid(6.0, 6.0, 0.0, 3.0, 1.4 + 1e-9)
+    for threads in (1, 2):
+        args = (pos.copy(), mobile, gi, gf, 0.1, 0.02, 3, 0, 0.0, 1, 0.4)
+        assert comp.mc_compress(*args, threads=threads)[0] == -1, threads

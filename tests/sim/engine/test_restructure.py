@@ -186,6 +186,17 @@ def test_physics_of_a_2000_sphere_deposit():
     assert 0.50 < sim.volume_fraction(p) < 0.58
 
 
+def test_threads_do_not_change_a_cycle(dep):
+    """A cycle of 250 spheres (the uniform choice of the MC's trial sphere) on one thread
+    and on two (a second thread drawing the MC's trials ahead): the same packing and the
+    same counts, bit for bit."""
+    pr = sim.RestructureParams(mc_sweeps=60)
+    a, ia = sim.restructure(dep, pr, seed=3, threads=1, return_info=True)
+    b, ib = sim.restructure(dep, pr, seed=3, threads=2, return_info=True)
+    assert a.equals(b)
+    assert ia.mc_acceptance == ib.mc_acceptance and ia.n_turns == ib.n_turns
+
+
 def test_seed_forms(dep):
     pr = sim.RestructureParams(mc_sweeps=5)
     ss = np.random.SeedSequence(42)
