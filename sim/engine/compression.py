@@ -455,6 +455,19 @@ def _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z):
 
 
 @njit(cache=True)
+def _regrown(res, i, x, y, z, W, rcl, is_mobile, nbl, mobile, cells, skin, lead_z):
+    """After `_try_move` reported a full list (``res``): the lists grown and rebuilt
+    (`_grow_all`) and, for ``GROW_THEN_RETRY``, the trial tried again where it stopped.
+    Returns the outcome, the re-references of the retry and the lists (empty when one
+    outgrew its bound, only possible with overlapping spheres)."""
+    nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, cells, 1.0 + skin, list_capacity(skin))
+    if nbl.shape[0] == 0 or res != GROW_THEN_RETRY:
+        return res, 0, nbl
+    res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z)
+    return res, rr, nbl
+
+
+@njit(cache=True)
 def _grow_all(nbl, W, mobile, rcl, is_mobile, cells, rlist, bound):
     """Lists twice as long, rebuilt from the references (repeated until they fit);
     empty when a list outgrew its bound (only possible with overlapping spheres)."""
@@ -532,7 +545,6 @@ def _mc_kernel(
     W, rcl, is_mobile, nbl = work_arrays(pos, mobile, gi, gf, skin, list_start, lead_z)
     if nbl.shape[0] == 0:
         return -1, 0, 0, 0
-    bound = list_capacity(skin)
     cells = np.empty(27, dtype=np.int64)
     rerefs = 0
     acc = 0
@@ -574,12 +586,12 @@ def _mc_kernel(
             res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z)
             rerefs += rr
             if res >= GROW_THEN_RETRY:
-                nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, cells, 1.0 + skin, bound)
+                res, rr, nbl = _regrown(
+                    res, i, x, y, z, W, rcl, is_mobile, nbl, mobile, cells, skin, lead_z
+                )
                 if nbl.shape[0] == 0:
                     return -1, 0, 0, 0
-                if res == GROW_THEN_RETRY:
-                    res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z)
-                    rerefs += rr
+                rerefs += rr
             if res == ACCEPTED or res == ACCEPTED_GROW:
                 acc += 1
         done = sw + 1
@@ -628,12 +640,15 @@ def _draw_trials(state, mobile, delta, temp, count, sphere, move):
 def _apply_trials(sphere, move, k, W, rcl, is_mobile, nbl, mobile, cells, skin, lead_z):
     """The floor test and the geometry (`_mc_kernel`'s) of the ``k`` trials drawn by
     `_draw_trials`, in order. Returns the accepted trials, the re-references and the
-    neighbour lists (grown if one filled up; empty when one outgrew its bound, only
-    possible with overlapping spheres)."""
+    neighbour lists (grown if one filled up, `_regrown`; empty when one outgrew its
+    bound, only possible with overlapping spheres).
+
+    The loop repeats `_mc_kernel`'s by hand: one per-trial kernel shared by both, inlined
+    or called, made the MC 1.3-1.4 x slower on one thread and on two (alternated in one
+    process); the tests hold the two loops equal, bit for bit."""
     lx = rcl.gf[0]
     ly = rcl.gf[1]
     half2 = 0.25 * skin * skin
-    bound = list_capacity(skin)
     acc = 0
     rerefs = 0
     for a in range(k):
@@ -651,12 +666,12 @@ def _apply_trials(sphere, move, k, W, rcl, is_mobile, nbl, mobile, cells, skin, 
         res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z)
         rerefs += rr
         if res >= GROW_THEN_RETRY:
-            nbl = _grow_all(nbl, W, mobile, rcl, is_mobile, cells, 1.0 + skin, bound)
+            res, rr, nbl = _regrown(
+                res, i, x, y, z, W, rcl, is_mobile, nbl, mobile, cells, skin, lead_z
+            )
             if nbl.shape[0] == 0:
                 return acc, rerefs, nbl
-            if res == GROW_THEN_RETRY:
-                res, rr = _try_move(i, x, y, z, W, rcl, is_mobile, nbl, cells, skin, lead_z)
-                rerefs += rr
+            rerefs += rr
         if res == ACCEPTED or res == ACCEPTED_GROW:
             acc += 1
     return acc, rerefs, nbl
@@ -707,7 +722,7 @@ def _mc_drawn_ahead(
         return -1, 0, 0, 0
     per_block = max(1, AHEAD_TRIALS // nm)
     blocks = ahead_blocks(sweeps, window, per_block)
-    cap = nm * min(per_block, max(blocks))
+    cap = nm * max(blocks)
     bufs = [(np.empty(cap, dtype=np.int64), np.empty((cap, 3))) for _ in range(2)]
     cells = np.empty(27, dtype=np.int64)
     acc = 0

@@ -520,18 +520,8 @@ def mc_compress_tiled(
             # from the same positions and streams, with lists twice as long (the same
             # result: the lists decide which pairs are tested, never the outcome)
             args = (pos, mobile, gi, gf, delta, temp, sweeps, window, tol, master.copy())
-            out = _tiled_kernel(
-                *args,
-                states.copy(),
-                skin,
-                tx,
-                ty,
-                tz,
-                parallel,
-                capacity,
-                tile_sweeps,
-                lead_z,
-            )
+            tiling = (skin, tx, ty, tz, parallel)
+            out = _tiled_kernel(*args, states.copy(), *tiling, capacity, tile_sweeps, lead_z)
             if out[0] != -2:
                 return out
             capacity = 2 * capacity + 1

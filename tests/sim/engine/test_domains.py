@@ -16,20 +16,27 @@ dom = importlib.import_module("sim.engine.domains")
 SIDE = 31.2
 
 
-@pytest.fixture(scope="module")
-def gas():
-    """4608 spheres on a simple cubic lattice of spacing 1.3 d (24 x 24 x 8) in a 31.2 d
-    cell, each displaced by up to 0.05 d per axis (so no two are closer than 1.13 d),
-    falling under gravity at T = 0.02 during the MC: many accepted moves, list and cell
-    changes, on a 22 x 22 column grid cut into 4 x 4 tiles by ``block = 300``."""
-    rng = np.random.default_rng(5)
-    g = np.arange(24) * 1.3 + 0.65
-    lat = np.array(list(itertools.product(g, g, 0.65 + np.arange(8) * 1.3)))
+def _lattice(per_side, layers, side, seed):
+    """Spheres on a simple cubic lattice of spacing 1.3 d (``per_side`` x ``per_side`` x
+    ``layers``) filling a cell of side ``side`` (1.3 ``per_side``), each displaced by up to 0.05 d
+    per axis (so no two are closer than 1.13 d), all mobile, on the MC's grid of skin
+    0.4: ``(pos, mobile, gi, gf, skin)``."""
+    rng = np.random.default_rng(seed)
+    g = np.arange(per_side) * 1.3 + 0.65
+    lat = np.array(list(itertools.product(g, g, 0.65 + np.arange(layers) * 1.3)))
     pos = lat + rng.uniform(-0.05, 0.05, lat.shape)
     mobile = np.arange(len(pos), dtype=np.int64)
     skin = 0.4
-    gi, gf = make_grid(SIDE, SIDE, 0.0, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
+    gi, gf = make_grid(side, side, 0.0, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
     return pos, mobile, gi, gf, skin
+
+
+@pytest.fixture(scope="module")
+def gas():
+    """4608 spheres on a lattice of 24 x 24 x 8 (`_lattice`) in a 31.2 d cell, falling
+    under gravity at T = 0.02 during the MC: many accepted moves, list and cell
+    changes, on a 22 x 22 column grid cut into 4 x 4 tiles by ``block = 300``."""
+    return _lattice(24, 8, SIDE, 5)
 
 
 def _run(
@@ -324,14 +331,7 @@ def column():
     6 x 40) in a 7.8 d cell (5 columns of MC cells a side, too few for tiles), each
     displaced by up to 0.05 d per axis, falling under gravity at T = 0.02 during the MC;
     ``block = 100`` cuts its 38 cell layers into 8 slabs (4 or 5 layers each)."""
-    rng = np.random.default_rng(6)
-    g = np.arange(6) * 1.3 + 0.65
-    lat = np.array(list(itertools.product(g, g, 0.65 + np.arange(40) * 1.3)))
-    pos = lat + rng.uniform(-0.05, 0.05, lat.shape)
-    mobile = np.arange(len(pos), dtype=np.int64)
-    skin = 0.4
-    gi, gf = make_grid(7.8, 7.8, 0.0, pos[:, 2].max() + 1.0, 1.0 + skin + 1e-9)
-    return pos, mobile, gi, gf, skin
+    return _lattice(6, 40, 7.8, 6)
 
 
 @pytest.mark.parametrize("tile_sweeps", [1, 3])
